@@ -61,13 +61,20 @@ WHY = {
 
 #: what every quasi-static coaxial test needs, for whichever model has it
 QUASISTATIC = frozenset({"base", "density", "elasticity", "relaxation", "tg_stationary", "convective"})
-#: accepted relative contributions of what quasi-static scenes leave out: T_g's start-up transient (it misses the
-#: relaxation of its settling strain, about λc·ln2·h/(γc) ≈ 2 % with the steady-state-derived coefficients of
-#: ham-river) and viscous stresses of 0.1 %; intergranular strain is the user's choice (--igs): in monotonic tests it
-#: only shapes the first ~R of strain, so its estimate is reported but not warned about; in cycles it decides
-#: between ratcheting and near-elastic loops
-_ALLOW_MONOTONIC = {"tg_dynamic": 5e-2, "viscosity": 1e-3, "igs": float("inf")}
-_ALLOW_CYCLIC = {"tg_dynamic": 5e-2, "viscosity": 1e-3, "igs": 0.1}
+#: accepted relative contributions (max |Δσ| / max |σ| of the path, docs/effects.md) of what the scenes leave out,
+#: chosen from the audit's calibrated numbers (benchmarks/README.md, "The audit"):
+#:
+#: * standard effects, 1 %: about the scatter of repeated laboratory element tests. Intergranular strain (vw) exceeds
+#:   it on every path measured — 11–15 % on monotonic triaxial and oedometric paths (its stiffer start shifts the
+#:   whole stress–strain curve), 15–40 % in cycles (near-elastic loops instead of ratcheting) — so a vw run without it
+#:   is always warned: the choice stays the user's (--igs, vw+igs), but it is never silent. T_g's dynamics change
+#:   the path by 1e-6 (the vw-fitted sets) to 0.7 % (the seed-elastic sets, undrained) at laboratory rates: below it.
+#: * viscosity, 0.1 %: the viscous stress is not fed back at all, so anything visible is a warning.
+#: * the [unverified] extensions, 10 %: alternative laws of unverified provenance rather than missing physics
+#:   (ext_density_B changes the path by 4–7 % on the sands' sets); reported, and warned only beyond that.
+_ALLOW = {"igs": 1e-2, "tg_dynamic": 1e-2, "tg_stationary": 1e-2, "jaumann": 1e-2, "convective": 1e-2,
+          "relaxation": 1e-2, "density": 1e-2, "lowp": 1e-2, "viscosity": 1e-3, "ext_density_B": 0.1,
+          "ext_alpha1": 0.1}
 
 SCENES: dict[str, Scene] = {}
 
@@ -76,23 +83,23 @@ def _add(scene: Scene) -> None:
     SCENES[scene.name] = scene
 
 
-for _name, _desc, _allow in (
-        ("triaxial-drained", "drained triaxial compression/extension (σ_r constant)", _ALLOW_MONOTONIC),
-        ("triaxial-undrained", "undrained triaxial (ε_v = 0)", _ALLOW_MONOTONIC),
-        ("triaxial-constant-p", "drained triaxial at constant p", _ALLOW_MONOTONIC),
-        ("oedometer", "oedometric loading, unloading, reloading (ε_r = 0)", _ALLOW_MONOTONIC),
-        ("cyclic", "cyclic triaxial loading, strain or stress controlled", _ALLOW_CYCLIC)):
-    _add(Scene(_name, _desc, on=QUASISTATIC, why=WHY, allowance=dict(_allow)))
+for _name, _desc in (
+        ("triaxial-drained", "drained triaxial compression/extension (σ_r constant)"),
+        ("triaxial-undrained", "undrained triaxial (ε_v = 0)"),
+        ("triaxial-constant-p", "drained triaxial at constant p"),
+        ("oedometer", "oedometric loading, unloading, reloading (ε_r = 0)"),
+        ("cyclic", "cyclic triaxial loading, strain or stress controlled")):
+    _add(Scene(_name, _desc, on=QUASISTATIC, why=WHY, allowance=dict(_ALLOW)))
 #: simple shear spins the material (W_12 = γ̇/2, docs/dss.md): what the quasi-static scenes run, with the Jaumann rate
 _DSS_WHY = dict(WHY, jaumann="simple shear spins the material (W_12 = γ̇/2): the Jaumann terms W·σ − σ·W turn the "
                              "stress with it",
                 convective="simple shear spins the material: the convective terms turn the elastic strain with it "
                            "(W·u − u·W), besides their O(|u||D|) part")
-for _name, _desc, _allow in (
-        ("dss-drained", "direct simple shear at constant σ_v (lateral strains zero), monotonic", _ALLOW_MONOTONIC),
-        ("dss-undrained", "direct simple shear at constant volume, monotonic", _ALLOW_MONOTONIC),
-        ("dss-cyclic", "cyclic direct simple shear, strain or stress controlled", _ALLOW_CYCLIC)):
-    _add(Scene(_name, _desc, on=QUASISTATIC | {"jaumann"}, why=_DSS_WHY, allowance=dict(_allow)))
+for _name, _desc in (
+        ("dss-drained", "direct simple shear at constant σ_v (lateral strains zero), monotonic"),
+        ("dss-undrained", "direct simple shear at constant volume, monotonic"),
+        ("dss-cyclic", "cyclic direct simple shear, strain or stress controlled")):
+    _add(Scene(_name, _desc, on=QUASISTATIC | {"jaumann"}, why=_DSS_WHY, allowance=dict(_ALLOW)))
 _PROBE = frozenset({"base", "density", "elasticity"})
 _add(Scene("moduli", "small-strain moduli: infinitesimal probes of the rate equation at a fixed state", on=_PROBE,
            why=dict(WHY, elasticity="elastic probes: GSH's stiffness is the Hessian of its energy, relaxation plays "
@@ -102,9 +109,9 @@ _add(Scene("yield", "limit surface and flow direction at the limit", on=_PROBE,
            why=dict(WHY, elasticity="the Coulomb cone of GSH's energy (PHYSICS §G3)",
                     base="the bound surface |L⁻¹:N| = 1")))
 _add(Scene("run", "a user path from a TOML file with spin: the models' default effects", why=WHY,
-           allowance=dict(_ALLOW_CYCLIC)))
+           allowance=dict(_ALLOW)))
 _add(Scene("run-coaxial", "a user path from a TOML file without spin: no Jaumann terms (they vanish exactly)",
-           off=frozenset({"jaumann"}), why=WHY, allowance=dict(_ALLOW_CYCLIC)))
+           off=frozenset({"jaumann"}), why=WHY, allowance=dict(_ALLOW)))
 
 
 def get_scene(name: str) -> Scene:
@@ -146,8 +153,7 @@ def scenes_table() -> str:
             allow = [(k, v) for k, v in sc.allowance.items() if k in off]
             if allow:
                 lines.append(f"  {'':>9}  accepted contributions of what is off: "
-                             + ", ".join(f"{k} {v:g}" if v != float("inf") else f"{k} (reported, not warned)"
-                                         for k, v in allow))
+                             + ", ".join(f"{k} {v:g}" for k, v in allow))
         if sc.on is None and not sc.off:
             lines.append("  every model: its default effects")
         effects = dict.fromkeys(e for c in MODELS.values() for e in c.effect_names())
@@ -157,13 +163,38 @@ def scenes_table() -> str:
     return "\n".join(lines).rstrip()
 
 
-def rerun_hint(effect: str) -> str:
-    """How to include a left-out effect."""
-    if effect == "igs":
-        return "rerun with --igs to include it"
+def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model: str = "",
+               options: dict | None = None) -> str:
+    """How to include a left-out effect, spelled for where the run came from: ``source`` "cli" (command-line
+    options), "api" (keyword arguments) or "toml" (a run file's keys); in a ``gshlab run`` scene the run file's key
+    comes first. ``model``: the model as written (vw: ``vw+igs`` also works); ``options``: the run's option values
+    (the effects already asked for are kept; viscosity names the rate options the test has)."""
+    from .tests_lab.options import spelled
+
+    options = options or {}
+    run_file = scene in ("run", "run-coaxial")
     if effect == "viscosity":
-        return "load more slowly (--rate, or longer segments): the viscous stress is not fed back in this version"
-    return f"rerun with --effects auto,{effect} to include it"
+        if run_file:
+            how = "longer segment durations"
+        else:
+            how = "a smaller " + (" or ".join(spelled(k, source) for k in ("rate", "stress_rate") if k in options)
+                                  or "loading rate")
+        return f"load more slowly ({how}): the viscous stress is not fed back in this version"
+    if effect == "igs":
+        spec = f"{model}+igs" if model and "+" not in model else ""
+        keys = {"cli": "--igs" + (f" (or --model {spec})" if spec else ""),
+                "api": "igs=True" + (f' (or model="{spec}")' if spec else ""),
+                "toml": "igs = true"}
+    else:
+        given = options.get("effects")
+        items = [given] if isinstance(given, str) else list(given or ["auto"])
+        chosen = ",".join(dict.fromkeys([*(x.strip() for i in items for x in str(i).split(",") if x.strip()),
+                                         effect]))
+        keys = {"cli": f"--effects {chosen}", "api": f'effects="{chosen}"', "toml": f'effects = "{chosen}"'}
+    if run_file:
+        also = {"cli": "rerun with ", "api": "pass "}.get(source)
+        return f"set {keys['toml']} in the run file" + (f" (or {also}{keys[source].split(' (')[0]})" if also else "")
+    return {"cli": "rerun with ", "api": "pass "}.get(source, "set ") + keys.get(source, keys["cli"])
 
 
 #: the standard test of each scene for the saving table: (lab test, keyword arguments)
@@ -182,7 +213,8 @@ SCENE_RUNS = {
 def saving_table(models=("gsh", "vw", "kolymbas"), scenes=None, material="karlsruhe"):
     """What simulating only the needed effects saves: each scene's standard test run with --effects auto and with
     --effects all, per model — right-hand-side evaluations and seconds of both, the largest difference of the
-    stress path (|Δσ| relative to max |σ|) and the audit's estimate for what auto left out (of what all has).
+    stress path over the rows both have before a limit (|Δσ| relative to max |σ| of auto) and the audit's estimate for
+    what auto left out (of what all has).
     One row per scene and model."""
     import time
 
@@ -207,19 +239,21 @@ def saving_table(models=("gsh", "vw", "kolymbas"), scenes=None, material="karlsr
             (a, ta), (f, tf) = out["auto"], out["all"]
             ma, mf = a.attrs["gshlab"], f.attrs["gshlab"]
             n = min(len(a), len(f))
+            if ma.get("stopped", {}).get("kind") == "limit":
+                n = min(n, len(a) - 1)  # the audit's rows: not the one at the limit, where the strain rate diverges
 
             def sig(df):  # the stress as a vector with the norm of the tensor (the full tensor where there is one)
                 if "sig_12" in df:
                     return np.c_[tuple(df[f"sig_{ij}"].to_numpy()[:n] * (1.0 if ij[0] == ij[1] else np.sqrt(2.0))
                                        for ij in ("11", "22", "33", "23", "13", "12"))]
                 return np.c_[df["sig_a"].to_numpy()[:n], np.sqrt(2.0) * df["sig_r"].to_numpy()[:n]]
-            diff = np.linalg.norm(sig(a) - sig(f), axis=1).max() / np.linalg.norm(sig(f), axis=1).max()
+            diff = np.linalg.norm(sig(a) - sig(f), axis=1).max() / np.linalg.norm(sig(a), axis=1).max()
             rows.append({
                 "scene": scene, "model": model,
                 "effects_auto": ",".join(ma["effects"][model]), "effects_all": ",".join(mf["effects"][model]),
                 "rhs_auto": ma["rhs_evals"], "rhs_all": mf["rhs_evals"],
                 "seconds_auto": ta, "seconds_all": tf,
-                "stress_difference": float(diff),  # max |σ_auto − σ_all| / max |σ_all| over the path
+                "stress_difference": float(diff),  # max |σ_auto − σ_all| / max |σ_auto| over the shared rows
                 # what auto left out that all has: the audit's estimate of the difference
                 "dropped_estimate": float(sum(v for k, v in ma["dropped"][model].items()
                                               if k in mf["effects"][model])),

@@ -158,15 +158,23 @@ def test_run_scene_switches_the_jaumann_terms_by_the_path_and_reports_a_user_cho
     chosen = gshlab.run({"model": "vw", "effects": ["base", "density"], "start": {"p0": 100},
                          "segment": [dict(seg, spin=[0, 0, 0.01])]})
     meta = chosen.attrs["gshlab"]
-    assert meta["dropped"]["vw"]["jaumann"] > 1e-3 and not meta["warnings"]
+    assert not meta["warnings"]
     assert np.abs(chosen.eps_v.to_numpy() - spun.eps_v.to_numpy()).max() > 1e-9  # and it does change the response
+    # by as much as the audit says: the rerun is the same path with the Jaumann terms (full stress tensors)
+    from gshlab.tests_lab.runfile import run_file
+
+    doc = {"model": "vw", "start": {"p0": 100}, "segment": [dict(seg, spin=[0, 0, 0.01])]}
+    off, on = (run_file(dict(doc, effects=e)).results[0].stress for e in (["base", "density"], ["base", "density",
+                                                                                                  "jaumann"]))
+    rerun = np.linalg.norm(on - off, axis=1).max() / np.linalg.norm(off, axis=1).max()
+    assert 1 / 3 <= meta["dropped"]["vw"]["jaumann"] / rerun <= 3
 
 
 def test_cyclic_without_igs_is_flagged_by_the_audit():
     df = gshlab.cyclic(model="vw", cycles=2, amplitude=1e-4)
     meta = df.attrs["gshlab"]
     assert meta["dropped"]["vw"]["igs"] > 0.1
-    assert any("--igs" in w for w in meta["warnings"])
+    assert any("igs=True" in w for w in meta["warnings"])  # spelled for Python (the CLI's is --igs: test_audit.py)
     df = gshlab.cyclic(model="vw", igs=True, cycles=2, amplitude=1e-4)
     assert "igs" not in df.attrs["gshlab"]["dropped"]["vw"]
 
@@ -213,7 +221,7 @@ def test_gsh_audit_warns_when_loading_is_fast():
     assert not slow.attrs["gshlab"]["warnings"]
     assert fast.attrs["gshlab"]["dropped"]["gsh"]["viscosity"] > 1e3 * slow.attrs["gshlab"]["dropped"]["gsh"][
         "viscosity"]
-    assert any("viscosity" in w and "--rate" in w for w in fast.attrs["gshlab"]["warnings"])
+    assert any("viscosity" in w and "a smaller rate" in w for w in fast.attrs["gshlab"]["warnings"])
 
 
 def test_gsh_moduli_and_yield_in_the_lab_tables(cli):
@@ -243,9 +251,11 @@ def test_every_scene_auto_and_all_agree_within_the_dropped_estimates_and_auto_is
 
     t = saving_table(models=("gsh", "vw", "kolymbas"))
     assert set(t.scene) == set(SCENE_RUNS)
-    tol = 1e-5  # each run's own integration error (the default --tol)
-    for _, r in t.iterrows():
-        assert r.stress_difference <= r.dropped_estimate + 2 * tol, (r.scene, r.model)
+    for _, r in t.iterrows():  # the audit's estimate of what auto left out against the rerun with everything
+        if r.stress_difference > 1e-3:
+            assert 1 / 3 <= r.dropped_estimate / r.stress_difference <= 3, (r.scene, r.model)
+        else:
+            assert r.dropped_estimate < 3e-3, (r.scene, r.model)
         assert r.rhs_auto <= r.rhs_all, (r.scene, r.model)
         if r.effects_auto != r.effects_all and r.model == "gsh":
             assert r.rhs_auto < r.rhs_all  # auto dropped the stiff T_g equation: strictly cheaper

@@ -535,7 +535,8 @@ def test_a_reader_that_goes_away_ends_the_run_quietly(tmp_path):
     assert proc.stdout.readline().startswith(b"model,")
     proc.stdout.close()  # as `| head -1` does
     err = proc.stderr.read()
-    assert proc.wait(timeout=60) == 141 and err == b""
+    # quietly: nothing on stderr but the run's own warnings (the audit's, which come before the table)
+    assert proc.wait(timeout=60) == 141 and all(line.startswith(b"gshlab: warning: ") for line in err.splitlines())
     assert files(tmp_path) == []
 
 

@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..models.base import Model
 from .status import (STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_NAMES, STATUS_NO_CONVERGENCE, STATUS_NO_SOLUTION,
                      STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, STATUS_STOP, STATUS_UNDERFLOW, STATUS_UNROUTED)
-from .control import ControlProblem, control_solve
+from .control import ControlProblem
 from .events import STRESS_RANGE, EventSpec, event_function
 from .integrators import DEFAULT, get_integrator
 from .linalg import SINGULAR_PIVOT, lu_factor6
@@ -213,8 +213,10 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     stopped = None
     D = np.zeros(6)
     t0 = 0.0
+    controls = []
     for k, seg in enumerate(path.segments):
         prob = build_problem(model, seg, y, max_steps)
+        controls.append(prob.control)
         if k == 0:
             stopped = unrouted(model, y)
             if stopped is not None:
@@ -244,7 +246,18 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
         break
     Y = np.array(ys)
     return Result(model=model, path=path, start=start, integrator=integ.name, tol=float(tol),
-                  t=np.array(ts), y=Y, segment=np.array(segs), cycle=np.array(cycles), stats=stats, stopped=stopped)
+                  t=np.array(ts), y=Y, segment=np.array(segs), cycle=np.array(cycles), stats=stats, stopped=stopped,
+                  controls=stacked_controls(controls, len(path.segments)))
+
+
+def stacked_controls(controls: list, segments: int) -> tuple:
+    """(S, E, ẋ, spin) of every segment stacked, (segments, 6, 6), (segments, 6, 6), (segments, 6), (segments, 3),
+    from the controls the run solved (zeros for segments it did not reach): what the audit re-solves the rows with."""
+    S, E = np.zeros((segments, 6, 6)), np.zeros((segments, 6, 6))
+    xdot, spin = np.zeros((segments, 6)), np.zeros((segments, 3))
+    for k, c in enumerate(controls):
+        S[k], E[k], xdot[k], spin[k] = c.S, c.E, c.xdot, c.spin
+    return S, E, xdot, spin
 
 
 def classify_stop(model: Model, prob: Problem, out, y: np.ndarray, row: int, seg_index: int,
@@ -299,28 +312,3 @@ def control_pivot(model: Model, prob: Problem, y: np.ndarray, D: np.ndarray) -> 
     J = prob.control.S @ H + prob.control.E
     J = J / np.maximum(np.abs(J).max(axis=1, keepdims=True), 1e-300)  # rows mix kPa and strain
     return float(lu_factor6(J, np.empty((6, 6)), np.empty(6, dtype=np.int64)))
-
-
-def row_strain_rates(res: Result) -> np.ndarray:
-    """The strain rate D at every output row (re-solving the row's segment control there): (n, 6).
-
-    The start row takes the first segment's control. Used by the effect audit; costs one control solve per row.
-    """
-    model, path = res.model, res.path
-    n = len(res.t)
-    D = np.zeros((n, 6))
-    seg_idx = np.where(res.segment < 0, 0, res.segment)
-    problems: dict[int, Problem] = {}
-    work = new_work(model.nq)
-    for k in range(n):
-        s = int(seg_idx[k])
-        if s not in problems:
-            first = int(np.argmax(res.segment == s)) if np.any(res.segment == s) else 0
-            y_start = res.y[max(first - 1, 0)] if s > 0 else res.y[0]
-            problems[s] = build_problem(model, path.segments[s], y_start)
-        prob = problems[s]
-        y = res.y[k]
-        d = D[k - 1].copy() if k else np.zeros(6)
-        status, _, _ = control_solve(prob.control, float(y[6]), np.ascontiguousarray(y[7:]), d, work)
-        D[k] = d if status == STATUS_OK else 0.0
-    return D

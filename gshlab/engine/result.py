@@ -22,6 +22,7 @@ class RunStats:
     rhs_evals: int = 0
     seconds: float = 0.0
     compile_seconds: float = 0.0
+    audit_seconds: float = 0.0  # the estimate of what the left-out effects would have contributed (after the run)
     error_estimate: float = 0.0
     control_iterations: int = 0
     control_residual: float = 0.0
@@ -38,7 +39,7 @@ class RunStats:
 
     def as_dict(self) -> dict:
         return {"steps": self.steps, "rejected_steps": self.rejected, "rhs_evals": self.rhs_evals,
-                "seconds": self.seconds, "compile_seconds": self.compile_seconds,
+                "seconds": self.seconds, "compile_seconds": self.compile_seconds, "audit_seconds": self.audit_seconds,
                 "error_estimate": self.error_estimate,
                 "control_iterations_max": self.control_iterations, "control_residual_max": self.control_residual,
                 "jacobians": self.jacobians}
@@ -73,6 +74,8 @@ class Result:
     extra: dict = field(default_factory=dict)  # lab-level columns (u_pore, ...) set by the test builders
     dropped: dict = field(default_factory=dict)  # effect -> estimated largest relative contribution (audit)
     warnings: list = field(default_factory=list)
+    #: (S, E, ẋ, spin) of each segment's control as solved (gshlab.engine.driver.stacked_controls)
+    controls: tuple | None = None
 
     @property
     def strain(self) -> np.ndarray:

@@ -308,32 +308,34 @@ class Model:
         one row per angle is :func:`limit_state`)."""
         raise InputError(f"model {self.name} has no limit surface")
 
-    def toggle_contribution(self, effect: str, q: np.ndarray, e: np.ndarray, D: np.ndarray, W: np.ndarray) -> float:
-        """max over rows of |σ̇(with effect) − σ̇(without)| / |H:D|, the effect switched on at the recorded states.
-
-        A fair estimate for terms that add to the rate without needing state of their own (spin and convective
-        terms, density factors, ...); measured against |H:D|, the rate's linear part, which stays finite where σ̇
-        vanishes (at a peak or a steady state)."""
-        twin = type(self)(self.params, effects=sorted(self.with_effects(set(self.effects_on), [effect])))
-        worst = 0.0
-        for k in range(len(e)):
-            if not np.any(D[k]):
-                continue
-            without, _ = self.rates(q[k], e[k], D[k], W[k])
-            with_, _ = twin.rates(q[k], e[k], D[k], W[k])
-            H = self.form(q[k], e[k], D[k], W[k])[0]
-            worst = max(worst, float(np.linalg.norm(with_ - without)) / max(float(np.linalg.norm(H @ D[k])), 1e-300))
-        return worst
-
     def flow_direction(self, sig: np.ndarray, e: float) -> np.ndarray | None:
         """Unit strain-rate direction (Mandel, compression positive) of flow at a limit state σ, if defined."""
         return None
 
-    def audit(self, q: np.ndarray, e: np.ndarray, D: np.ndarray, W: np.ndarray, dt: np.ndarray) -> dict[str, float]:
-        """For each effect that is switched off, an estimate of the largest relative contribution it would have made
-        over the run: rows of states q (n, nq), void ratios e, strain rates D (n, 6), spins W (n, 3), and dt the time
-        from the previous row. Effects without a cheap honest estimate are left out of the answer."""
-        return {}
+    # ----------------------------------------------------------------------------------- audit (docs/effects.md)
+    def audit_plan(self, effect: str, spin: bool) -> "AuditPlan | None":
+        """How to estimate what the switched-off ``effect`` would have contributed to a run (``spin``: the path
+        turns the material): None where no estimate is made, else an :class:`AuditPlan`. The default switches the
+        effect on in a twin (:meth:`audit_twin`) and propagates the difference along the recorded run
+        (gshlab.engine.audit); a model names exact zeros, closed forms and the state an effect owns."""
+        return AuditPlan(twin=self.audit_twin(effect))
+
+    def audit_twin(self, effect: str) -> "Model":
+        """This model with ``effect`` switched on too (an effect that stands in for it switched off), the same
+        parameters and state layout; made once per model and effect."""
+        twins = self.__dict__.setdefault("_twins", {})
+        if effect not in twins:
+            on = self.with_effects(set(self.effects_on), [effect])
+            on -= {e.name for e in self.effects if e.replaces == effect}
+            twin = type(self)(self.params, effects=sorted(on))
+            twin.label = self.label
+            twins[effect] = twin
+        return twins[effect]
+
+    def audit_feedback(self) -> tuple[int, ...]:
+        """Indices into q of the state the rate form reads with the switched-on effects: the components whose
+        perturbation the audit propagates (default: all of q)."""
+        return tuple(range(self.nq))
 
     # ----------------------------------------------------------------------------------- kernel wrappers
     def stress(self, q, e) -> np.ndarray:
@@ -385,6 +387,23 @@ class Model:
         if self.limits:
             self.kernels.margins(self.kernel_id, self.param_array, self.flags, float(e), _vector(q), out)
         return out
+
+
+@dataclass(frozen=True)
+class AuditPlan:
+    """How the audit estimates a left-out effect (:meth:`Model.audit_plan`). ``exact``: the contribution is known
+    without computing (0 where the effect's terms vanish on this run); ``direct``: a closed form, rows of strain
+    rates D (n, 6) -> the stress (n, 6) the effect adds without being fed back (the relative contribution is its
+    largest size against the largest stress); else ``twin``, the model with the effect on, whose difference is
+    propagated along the recorded run, with ``state``, the indices into q of the state the effect owns (the run
+    without it does not evolve them), and ``resolution``, (a, b) per index: that state matters on the scale
+    a + b |D|."""
+
+    exact: float | None = None
+    direct: Callable | None = None
+    twin: "Model | None" = None
+    state: tuple = ()
+    resolution: tuple = ()
 
 
 def limit_state(lode_deg: float, p: float, ratio: float, flow: np.ndarray, normal: np.ndarray) -> dict:

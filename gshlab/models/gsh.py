@@ -50,7 +50,7 @@ import numpy as np
 from ..jit import kernel
 from ..tensor import (I6, SQRT2, axisym, dev_of, deviatoric_state, k_metric_norm, k_spin_term, metric_norm,
                       principal_values)
-from .base import Effect, Kernels, Model, Param, Variable, limit_state, offsets
+from .base import AuditPlan, Effect, Kernels, Model, Param, Variable, limit_state, offsets
 from ..errors import InputError
 from .gsh_steady import (  # noqa: F401  (re-exported: the closed forms of §G6 belong to this model's API)
     KJ_E_MAX,
@@ -851,48 +851,33 @@ class GSH(Model):
         A, B = self.stiffness_constants(e)
         return cone_flow_direction(np.asarray(sig, dtype=float), A, B)[0]
 
-    def audit(self, q, e, D, W, dt):
-        """Estimates for the effects left out (see Model.audit):
-
-        * ``viscosity``: max |σ_visc(D)| / |σ| over the rows (the viscous stress is never fed back; it grows with
-          the loading rate, so fast loading raises it);
-        * ``tg_dynamic`` (when T_g is stationary): from rest the dynamic T_g rises as T* tanh(t/τ'), τ' = h/(γT*),
-          T* = c|D|_ε, and so misses the relaxation of s_T = ln 2·h/(γc) of strain: about |Λ| s_T/|σ| of the stress;
-          later it lags T* by about τ' |d ln|D|_ε/dt| (from the recorded rates between rows), weighed by the share
-          |Λ||D|_ε/|H:D| of the rate that T_g drives;
-        * ``convective``, ``relaxation``, ``density``: switched on at the recorded states (toggle_contribution).
-        """
-        off = set(self.effect_names()) - set(self.effects_on)
-        out: dict[str, float] = {}
-        n = len(e)
+    def audit_plan(self, effect, spin):
+        """The viscous stress is never fed back: its estimate is the stress itself (:meth:`viscous_stresses`), 0
+        where all viscosities are 0. The dynamic granular temperature owns T_g, which matters on the scale of its
+        stationary value c|D|_ε. ext_alpha1 with alpha1 = 0 adds nothing. Everything else: the twin."""
         par = self.params
-        if "viscosity" in off:
-            worst = 0.0
-            for k in range(n):
-                s = np.linalg.norm(self.stress(q[k], e[k]))
-                if s > 0.0:
-                    worst = max(worst, float(np.linalg.norm(self.viscous_stress(D[k])) / s))
-            out["viscosity"] = worst
-        if "tg_dynamic" in off and "tg_stationary" in self.effects_on and par["gamma"] > 0 and par["c"] > 0:
-            # from rest T_g = T* tanh(t/τ'), τ' = h/(γT*): it misses ∫(1 − T_g/T*)|D|dt = ln 2·h/(γc) of strain
-            settle = math.log(2.0) * par["h"] / (par["gamma"] * par["c"])
-            norms = np.array([metric_norm(d, par["epsilon"]) for d in D])
-            worst = 0.0
-            for k in range(n):
-                if norms[k] == 0.0:
-                    continue
-                H, lam, _, _, _ = self.form(q[k], e[k], D[k], W[k])
-                if k == 0 or norms[k - 1] == 0.0:  # T_g starts from rest: the relaxation missed while it settles
-                    sigma = max(float(np.linalg.norm(self.stress(q[k], e[k]))), 1e-300)
-                    worst = max(worst, float(np.linalg.norm(lam)) * settle / sigma)
-                    continue
-                share = float(np.linalg.norm(lam) * norms[k] / max(np.linalg.norm(H @ D[k]), 1e-300))
-                lag = min(1.0, settle / norms[k] * abs(math.log(norms[k] / norms[k - 1])) / max(dt[k], 1e-300))
-                worst = max(worst, share * lag)
-            out["tg_dynamic"] = worst
-        for eff in ("convective", "relaxation", "density"):
-            if eff in off:
-                out[eff] = self.toggle_contribution(eff, q, e, D, W)
+        if effect == "viscosity":
+            if par["eta"] == 0.0 and par["zeta"] == 0.0 and par["gamma"] * par["c"] ** 2 == 0.0:
+                return AuditPlan(exact=0.0)
+            return AuditPlan(direct=self.viscous_stresses)
+        if effect == "ext_alpha1" and par["alpha1"] == 0.0:
+            return AuditPlan(exact=0.0)
+        if effect == "tg_dynamic":
+            return AuditPlan(twin=self.audit_twin(effect), state=(_TG,), resolution=((0.0, par["c"]),))
+        return super().audit_plan(effect, spin)
+
+    def audit_feedback(self):
+        """The elastic strain, and T_g in the dynamic mode (the stiffness void ratio e_s never changes)."""
+        return tuple(range(7 if "tg_dynamic" in self.effects_on else 6))
+
+    def viscous_stresses(self, D) -> np.ndarray:
+        """:meth:`viscous_stress` for rows of strain rates D (n, 6): (η + η_g) dev D + (ζ + ζ_g)(tr D) I."""
+        D = np.atleast_2d(np.asarray(D, dtype=float))
+        par = self.params
+        eta_g = par["gamma"] * par["c"] ** 2
+        tr = D[:, :3].sum(axis=1)
+        out = (par["eta"] + eta_g) * D
+        out[:, :3] += ((par["zeta"] + par["epsilon"] * eta_g - (par["eta"] + eta_g) / 3.0) * tr)[:, None]
         return out
 
     def viscous_stress(self, D) -> np.ndarray:

@@ -56,7 +56,7 @@ import numpy as np
 
 from ..jit import kernel
 from ..tensor import I6, SQRT2, SQRT3, SQRT6, deviatoric_state, k_dot, k_spin_term
-from .base import STRESS, Effect, Kernels, Model, Param, Variable, k_stress_rate, limit_state, offsets
+from .base import STRESS, AuditPlan, Effect, Kernels, Model, Param, Variable, limit_state, offsets
 from .base import stress_from_state as stress  # the state begins with the stress
 from ..errors import InputError
 
@@ -349,67 +349,6 @@ def margins(mid, par, flags, e, q, out):
         out[3] = rad
 
 
-@kernel
-def _igs_audit(par, flags_base, flags_igs, q, e, D, dt, R):
-    """The ``igs`` estimate of :meth:`VonWolffersdorff.audit`: h integrated along the recorded rows (substeps of at
-    most R/10, |h| ≤ R), then max over the rows of |σ̇_igs − σ̇| / |L:D| (q rows: [σ, h = 0])."""
-    n = q.shape[0]
-    h = np.zeros(6)
-    qk = np.zeros(12)
-    sd = np.zeros(6)
-    qd = np.zeros(12)
-    sd2 = np.zeros(6)
-    H = np.zeros((6, 6))
-    lam = np.zeros(6)
-    s0 = np.zeros(6)
-    ones = np.ones(6)
-    W0 = np.zeros(3)
-    flags_lin = flags_base & ~(1 << IGS) & ~(1 << JAUMANN)
-    worst = 0.0
-    for k in range(n):
-        for i in range(12):
-            qk[i] = q[k, i]
-        Dk = D[k]
-        if k > 0:
-            nD = math.sqrt(k_dot(Dk, Dk))
-            nsub = int(min(1000.0, max(1.0, math.ceil(nD * dt[k] / (0.1 * R)))))
-            for _ in range(nsub):
-                for i in range(6):
-                    qk[6 + i] = h[i]
-                state_rates(VW, par, flags_igs, e[k], qk, Dk, W0, sd, qd)  # ḣ does not depend on σ̇
-                for i in range(6):
-                    h[i] = h[i] + (dt[k] / nsub) * qd[6 + i]
-                nh = math.sqrt(k_dot(h, h))
-                if nh > R:
-                    for i in range(6):
-                        h[i] *= R / nh
-        for i in range(6):
-            qk[6 + i] = h[i]
-        moving = False
-        for i in range(6):
-            if Dk[i] != 0.0:
-                moving = True
-        if not moving:
-            continue
-        _, m = form(VW, par, flags_base, e[k], q[k], Dk, W0, H, lam, s0)
-        k_stress_rate(H, lam, s0, m, Dk, sd)
-        _, m = form(VW, par, flags_igs, e[k], qk, Dk, W0, H, lam, s0)
-        k_stress_rate(H, lam, s0, m, Dk, sd2)
-        for i in range(12):
-            qd[i] = q[k, i] if i < 6 else 0.0  # the stress alone, as base_form
-        form(VW, par, flags_lin, e[k], qd, ones, W0, H, lam, s0)
-        lin = 0.0
-        dif = 0.0
-        for i in range(6):
-            acc = 0.0
-            for j in range(6):
-                acc += H[i, j] * Dk[j]
-            lin += acc * acc
-            dif += (sd2[i] - sd[i]) ** 2
-        worst = max(worst, math.sqrt(dif) / max(math.sqrt(lin), 1e-300))
-    return worst
-
-
 # ---------------------------------------------------------------------------------------------- classes
 #: intergranular strain (Niemunis & Herle 1997), PHYSICS §H3: "typical values" [pub]; the defaults of vw's igs set
 IGS_TYPICAL = {"R": 1e-4, "mR": 5.0, "mT": 2.0, "beta_r": 0.5, "chi": 6.0}
@@ -454,40 +393,22 @@ class _Hypoplastic(Model):
         B = bound_direction(self, sig, e)
         return B / np.linalg.norm(B)
 
-    def audit(self, q, e, D, W, dt):
-        """Estimates for left-out effects (see Model.audit):
+    def audit_plan(self, effect, spin):
+        """Without spin the Jaumann terms vanish and the low-pressure substitute acts only below p_min, where the run
+        without it has no rows: both contribute exactly 0 over the rows a rerun would share. Intergranular strain
+        owns h, whose size and direction change the stiffness on the scale R/2 (PHYSICS §H3: ρ_h^χ goes from 0 to
+        1 as |h| grows to R). Everything else: the twin (Model.audit_plan)."""
+        if effect == "lowp" or (effect == "jaumann" and not spin):
+            return AuditPlan(exact=0.0)
+        if effect == "igs":
+            h = self.slices()["intergranular_strain"]
+            return AuditPlan(twin=self.audit_twin(effect), state=tuple(range(h.start, h.stop)),
+                             resolution=((0.5 * self.params["R"], 0.0),) * 6)
+        return super().audit_plan(effect, spin)
 
-        Contributions are measured against |L:D|, the size of the stress rate's linear part, which stays finite
-        where σ̇ itself vanishes (at a peak or the critical state):
-
-        * ``jaumann``: max |W·σ − σ·W| / |L:D| over the rows (exactly 0 on paths without spin);
-        * ``igs`` (vw): the intergranular strain is integrated after the run along the recorded strain rates (its
-          evolution depends on the strain path only; substeps of at most R/10), and the estimate is
-          max |σ̇_igs − σ̇| / |L:D| over the rows.
-        """
-        off = set(self.effect_names()) - set(self.effects_on)
-        out: dict[str, float] = {}
-        n = len(e)
-
-        def linear_part(k):
-            L, _ = self.base_form(q[k, :6], e[k])
-            return max(float(np.linalg.norm(L @ D[k])), 1e-300)
-
-        if "jaumann" in off:
-            worst = 0.0
-            if np.any(W != 0.0):
-                spin = np.zeros(6)
-                for k in range(n):
-                    k_spin_term(np.ascontiguousarray(q[k, :6]), np.ascontiguousarray(W[k]), spin)
-                    worst = max(worst, float(np.linalg.norm(spin)) / linear_part(k))
-            out["jaumann"] = worst
-        if "igs" in off and "igs" in self.effect_names():
-            # compiled (the substeps are thousands of rate evaluations per run): _igs_audit, same arithmetic
-            out["igs"] = float(_igs_audit(self.param_array, int(self.flags), int(self.flags | (1 << IGS)),
-                                          np.ascontiguousarray(q, float), np.ascontiguousarray(e, float),
-                                          np.ascontiguousarray(D, float), np.ascontiguousarray(dt, float),
-                                          float(self.params["R"])))
-        return out
+    def audit_feedback(self):
+        """The stress, and h where intergranular strain is on (the base equation never reads h)."""
+        return tuple(range(12 if "igs" in self.effects_on else 6))
 
     def base_form(self, sig, e) -> tuple[np.ndarray, np.ndarray]:
         """(L, Λ) of the base equation at stress σ (engine convention), intergranular strain ignored."""

@@ -413,7 +413,7 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
             res.extra.update(extra(res))
         check_void_ratio(res, getattr(model, "material", None))
         if _AUDIT.get():
-            audit(res, scene, auto=auto)
+            audit(res, scene, auto=auto, values=values)
         run.results.append(res)
     return run
 
@@ -460,33 +460,63 @@ def audit_disabled():
         _AUDIT.reset(token)
 
 
-def audit(res, scene: str | None, auto: bool = True) -> None:
-    """Fill ``res.dropped`` with the model's estimates for the effects it left out, and warn where one exceeds
-    max(tol, the scene's allowance) (SPEC: dropped)."""
+def audit(res, scene: str | None, auto: bool = True, values: dict | None = None) -> None:
+    """Fill ``res.dropped`` with an estimate of what each left-out effect would have contributed (the relative
+    change of the stress path a rerun with it would show: SPEC, docs/effects.md), its cost in
+    ``res.stats.audit_seconds``; with ``auto`` (the scene chose the effects) warn where one exceeds
+    max(tol, the scene's allowance), with advice spelled for where the run came from (``values["_source"]``)."""
     import sys
+    import time
 
-    from ..engine.driver import row_strain_rates
+    from ..engine.audit import relative_contributions
     from ..scenes import allowance, rerun_hint
 
+    tic = time.perf_counter()
     model = res.model
     off = [e for e in model.effect_names() if e not in model.effects_on]
-    if not off or len(res.t) < 2:
-        return
-    D = row_strain_rates(res)
-    dt = np.diff(res.t, prepend=res.t[0])
-    seg = np.where(res.segment < 0, 0, res.segment)
-    W = np.array([res.path.segments[int(k)].spin for k in seg], dtype=float)
     n = len(res.t)
     if res.stopped is not None and res.stopped.kind == "limit" and n > 2:
         n -= 1  # the row at a limit is where the strain rate may diverge: no effect estimate is meaningful there
-    est = model.audit(res.state[:n], res.void_ratio[:n], D[:n], W[:n], dt[:n])
-    res.dropped = {k: float(v) for k, v in est.items() if k in off}
+    if not off or n < 2:
+        return
+    reached = np.unique(np.maximum(res.segment[:n], 0))
+    spin = bool(np.any(res.controls[3][reached] != 0.0))
+    dropped, twins = {}, {}
+    for eff in off:
+        plan = model.audit_plan(eff, spin)
+        if plan is None:
+            continue
+        if plan.exact is not None:
+            dropped[eff] = float(plan.exact)
+        elif plan.direct is not None:
+            dropped[eff] = _direct_contribution(res, n, plan.direct)
+        else:
+            twins[eff] = plan
+    if twins:  # a twin that refuses this start (a void ratio outside its bounds) gets no estimate
+        dropped.update(relative_contributions(res, n, twins, model.audit_feedback()))
+    dropped = {eff: dropped[eff] for eff in off if eff in dropped}
+    res.dropped = dropped
+    res.stats.audit_seconds = time.perf_counter() - tic
     if not auto:
         return  # the user chose the effects: report what was left out, do not warn
+    values = values or {}
     for eff, v in res.dropped.items():
         limit = max(res.tol, allowance(scene, eff))
         if v > limit:
             res.warnings.append(
-                f"{model.label}: the left-out effect '{eff}' would have contributed up to {v:.2g} (relative), more "
-                f"than {limit:.2g} accepted here; {rerun_hint(eff)}")
+                f"{model.label}: leaving out '{eff}' changes the stress path by about {v:.2g} (relative), more than "
+                f"the {limit:.2g} accepted here; "
+                f"{rerun_hint(eff, values.get('_source', 'api'), scene, model.label, values)}")
             print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr)
+
+
+def _direct_contribution(res, n: int, stress_of_rates) -> float:
+    """max_k |σ_effect(D_k)| / max_k |σ_k| for a stress the effect adds without being fed back, D_k the mean strain
+    rate of the row interval that ends at row k (the first interval's for the start row)."""
+    dt = np.diff(res.t[:n])
+    rates = np.diff(res.strain[:n], axis=0) / np.where(dt > 0.0, dt, np.inf)[:, None]
+    rates = np.vstack([rates[:1], rates])
+    extra = stress_of_rates(rates)
+    sig = res.stress[:n]
+    top = float(np.sqrt((sig * sig).sum(axis=1)).max())
+    return float(np.sqrt((extra * extra).sum(axis=1)).max()) / top if top > 0.0 else 0.0

@@ -1,0 +1,214 @@
+"""The audit against the truth: for every case and every effect the run left out, the audit's estimate of what the
+effect would have changed (``dropped``) against the rerun with the effect switched on, and what the estimate cost.
+
+    python benchmarks/audit_bench.py                  # every case (about a minute)
+    python benchmarks/audit_bench.py --quick          # a subset
+    python benchmarks/audit_bench.py --json out.json  # the rows as JSON (tests/test_audit.py reads --quick's)
+
+The relative contribution (SPEC, docs/effects.md) is max over the output rows of |σ_on − σ_off| / max |σ_off|
+(Frobenius norms of the full stress tensors), over the rows both runs have. The rerun is the same path with the
+effect switched on: ``--effects auto,NAME`` (``igs=True`` for intergranular strain) for the lab tests, the bench
+model with the effect added for the bench scenes (gshlab.studies.bench.SCENES). A row passes when the estimate is
+within a factor 3 of the rerun where the rerun exceeds 1e-3, and below 3e-3 where it does not. The viscous stress is
+never fed back (no rerun exists): its rows report the estimate alone. ``audit_s`` is the audit of the whole run (all
+its left-out effects), ``run_s`` the run's own integration (``seconds``), both from the same run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+#: lab cases: (name, test, model, options); every effect the model leaves out is checked
+K = {"material": "karlsruhe"}
+G = {"material": "karlsruhe-gshfit"}
+LAB_CASES = [
+    # the issue's cases
+    ("vw triaxial (quick start)", "triaxial", "vw", K),
+    ("vw undrained cycles ±5e-5", "cyclic", "vw", dict(K, amplitude=5e-5)),
+    ("gsh drained strain cycles ±3e-5 (seed-elastic)", "cyclic", "gsh", dict(K, amplitude=3e-5, drained=True)),
+    # long monotonic paths, dense and loose states
+    ("vw undrained triaxial, dense", "triaxial", "vw", dict(K, drained=False, axial_strain=0.05, e0=0.6)),
+    ("vw undrained triaxial, loose", "triaxial", "vw", dict(K, drained=False, axial_strain=0.05, e0=0.9)),
+    ("vw drained triaxial, loose", "triaxial", "vw", dict(K, e0=0.9)),
+    ("vw drained extension", "triaxial", "vw", dict(K, compression=False, axial_strain=0.1)),
+    ("vw constant-p triaxial", "triaxial", "vw", dict(K, constant_p=True, axial_strain=0.1)),
+    ("kolymbas drained triaxial", "triaxial", "kolymbas", {}),
+    ("gsh drained triaxial (seed-elastic)", "triaxial", "gsh", K),
+    ("gsh undrained triaxial (seed-elastic)", "triaxial", "gsh", dict(K, drained=False, axial_strain=0.05)),
+    ("gsh undrained triaxial (vw-fitted)", "triaxial", "gsh", dict(G, drained=False, axial_strain=0.05)),
+    # reversals
+    ("vw oedometer load-unload-reload", "oedometer", "vw", dict(K, sigma_max=500.0, unload_to=100.0, reload_to=800.0)),
+    ("vw drained strain cycles ±1e-3", "cyclic", "vw", dict(K, amplitude=1e-3, drained=True, cycles=5)),
+    ("vw drained strain cycles ±1e-4", "cyclic", "vw", dict(K, amplitude=1e-4, drained=True)),
+    ("vw drained stress cycles q ±30 kPa", "cyclic", "vw", dict(K, control="stress", q_amplitude=30.0, drained=True,
+                                                                cycles=3)),
+    ("gsh oedometer (seed-elastic)", "oedometer", "gsh", dict(K, sigma_max=500.0, unload_to=100.0)),
+    ("gsh oedometer (vw-fitted)", "oedometer", "gsh", dict(G, sigma_max=500.0, unload_to=100.0)),
+    ("gsh drained strain cycles ±3e-5 (vw-fitted)", "cyclic", "gsh", dict(G, amplitude=3e-5, drained=True)),
+    # spin: the user leaves the Jaumann / convective terms out of simple shear
+    ("vw DSS without jaumann", "dss", "vw", dict(K, gamma_max=0.05, k0=0.5, effects="base,density")),
+    ("kolymbas DSS without jaumann", "dss", "kolymbas", dict(gamma_max=0.05, k0=0.5, effects="base")),
+    ("gsh DSS without convective", "dss", "gsh", dict(G, gamma_max=0.05, k0=0.5,
+                                                      effects="elasticity,relaxation,tg_stationary,density")),
+    # the standard effects left out by an explicit list
+    ("vw triaxial without density", "triaxial", "vw", dict(K, axial_strain=0.05, effects="base")),
+    ("gsh triaxial without density (vw-fitted)", "triaxial", "gsh",
+     dict(G, axial_strain=0.05, effects="elasticity,relaxation,tg_stationary,convective")),
+    ("gsh triaxial without convective (vw-fitted)", "triaxial", "gsh",
+     dict(G, axial_strain=0.05, effects="elasticity,relaxation,tg_stationary,density")),
+]
+#: the quick subset (tests/test_audit.py): one case per kind of estimate, a few seconds in all
+QUICK = ("vw triaxial (quick start)", "vw undrained cycles ±5e-5", "gsh drained strain cycles ±3e-5 (seed-elastic)",
+         "vw oedometer load-unload-reload", "vw DSS without jaumann", "gsh undrained triaxial (vw-fitted)",
+         "gsh triaxial without density (vw-fitted)")
+QUICK_BENCH = ("triaxial",)
+
+
+def path_change(off, on) -> float:
+    """max over the rows both have of |σ_on − σ_off| / max |σ_off| (Frobenius norms); where the run without the
+    effect stopped at a limit, not its last row (where the strain rate diverges: the audit's rows, too)."""
+    n = min(len(off.t), len(on.t))
+    if off.stopped is not None and off.stopped.kind == "limit" and len(off.t) > 2:
+        n = min(n, len(off.t) - 1)
+    a, b = off.stress[:n], on.stress[:n]
+    return float(np.linalg.norm(b - a, axis=1).max() / np.linalg.norm(a, axis=1).max())
+
+
+def _row(case, model, effect, off, on, scene=""):
+    est = off.dropped.get(effect)
+    rerun = path_change(off, on) if on is not None else None
+    if rerun is None:
+        ok = None
+    elif rerun > 1e-3:
+        ok = bool(1.0 / 3.0 <= est / rerun <= 3.0)
+    else:
+        ok = bool(est < 3e-3)
+    return {"case": case, "scene": scene, "model": model, "effect": effect, "estimate": est, "rerun": rerun,
+            "ratio": (est / rerun if rerun else None), "ok": ok, "audit_s": off.stats.audit_seconds,
+            "run_s": off.stats.seconds, "rows": len(off.t), "stopped": off.stopped.reason if off.stopped else ""}
+
+
+def lab_rows(name, test, model, options):
+    from gshlab.tests_lab.catalog import TESTS
+
+    lab = TESTS[test]
+    with _quiet():
+        off = lab.lab_run(dict(options, model=model), "api").results[0]
+    rows = []
+    for effect in off.dropped:
+        if effect == "viscosity":
+            rows.append(_row(name, model, effect, off, None))
+            continue
+        extra = {"igs": True} if effect == "igs" else {"effects": _added(off.model, options.get("effects"), effect)}
+        with _quiet():
+            on = lab.lab_run(dict(options, model=model, **extra), "api").results[0]
+        rows.append(_row(name, model, effect, off, on))
+    return rows
+
+
+def _added(model, effects, effect) -> str:
+    """``--effects`` with ``effect`` added: auto,NAME; an explicit list gets NAME (and loses what NAME replaces)."""
+    if not effects:
+        return f"auto,{effect}"
+    on = type(model).with_effects(set(effects.split(",")), [effect])
+    return ",".join(sorted(on - {e.name for e in model.effects if e.replaces == effect}))
+
+
+def bench_rows(scenes=None):
+    """Every bench scene and model: the run as the bench makes it, audited; the rerun with each left-out effect."""
+    from gshlab.engine.driver import simulate
+    from gshlab.studies.bench import SCENES
+    from gshlab.tests_lab.common import audit, build_model
+
+    rows = []
+    for scene in SCENES:
+        if scenes is not None and scene.name not in scenes:
+            continue
+        path = scene.path()
+        for bm in scene.models:
+            if not bm.available():
+                continue
+            model = bm.build()
+            start = scene.start(bm, model)
+            off = simulate(model, path, start)
+            audit(off, None, auto=False)
+            for effect in off.dropped:
+                if effect == "viscosity":
+                    rows.append(_row(f"bench {scene.name}", bm.label, effect, off, None, scene.name))
+                    continue
+                on_effects = sorted(type(model).with_effects(set(model.effects_on), [effect])
+                                    - {e.name for e in model.effects if e.replaces == effect})
+                twin = build_model(model.name, bm.material, dict(bm.params), on_effects)
+                on = simulate(twin, path, start)
+                rows.append(_row(f"bench {scene.name}", bm.label, effect, off, on, scene.name))
+    return rows
+
+
+class _quiet:
+    """The lab's warnings go to stderr: keep the table readable."""
+
+    def __enter__(self):
+        import contextlib
+        import io
+
+        self._cm = contextlib.redirect_stderr(io.StringIO())
+        self._cm.__enter__()
+
+    def __exit__(self, *exc):
+        self._cm.__exit__(*exc)
+
+
+def table(quick: bool = False) -> list[dict]:
+    import gshlab
+
+    gshlab.triaxial(model="vw", axial_strain=1e-3, points=2)  # load the kernels before timing anything
+    rows = bench_rows(QUICK_BENCH if quick else None)
+    for name, test, model, options in LAB_CASES:
+        if quick and name not in QUICK:
+            continue
+        rows.extend(lab_rows(name, test, model, options))
+    return rows
+
+
+def _fmt(x, spec):
+    return "—" if x is None else format(x, spec)
+
+
+def print_table(rows, out=sys.stdout):
+    print(f"{'case':50s} {'model':15s} {'effect':14s} {'estimate':>9s} {'rerun':>9s} {'ratio':>6s}  ok   "
+          f"{'audit ms':>8s} {'run ms':>7s}", file=out)
+    for r in rows:
+        ok = "—" if r["ok"] is None else ("yes" if r["ok"] else "NO")
+        print(f"{r['case'][:50]:50s} {r['model']:15s} {r['effect']:14s} {_fmt(r['estimate'], '9.2e')} "
+              f"{_fmt(r['rerun'], '9.2e')} {_fmt(r['ratio'], '6.2f')}  {ok:4s} {r['audit_s'] * 1e3:8.2f} "
+              f"{r['run_s'] * 1e3:7.2f}", file=out)
+    checked = [r for r in rows if r["ok"] is not None]
+    runs = {(r["case"], r["model"]): r for r in rows}.values()
+    dearer = [r for r in runs if r["audit_s"] > r["run_s"]]
+    print(f"\n{sum(r['ok'] for r in checked)} of {len(checked)} estimates within the bounds; audit dearer than "
+          f"the run in {len(dearer)} of {len(runs)} runs"
+          + (": " + ", ".join(f"{r['case']} ({r['audit_s'] * 1e3:.2f} > {r['run_s'] * 1e3:.2f} ms)" for r in dearer)
+             if dearer else ""), file=out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="the subset tests/test_audit.py checks")
+    ap.add_argument("--json", help="write the rows here")
+    args = ap.parse_args(argv)
+    tic = time.perf_counter()
+    rows = table(args.quick)
+    print_table(rows)
+    print(f"({time.perf_counter() - tic:.0f} s)")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+    return 0 if all(r["ok"] is not False for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,533 @@
+"""What a left-out effect would have changed: a first-order perturbation of a recorded run, without rerunning it.
+
+A run with the effect switched off went through the states y(t) = [ε, e, q] of its output rows. With the effect on
+(the model's *twin*) the run would go through y + δ. To first order in δ,
+
+    dδ/dt = [F_on(y ⊕ z) − F_off(y)] + J δ,      δ(0) = y_on(0) − y(0)
+
+F are the engine's right-hand sides under each segment's own control (so the forcing in brackets includes how the
+mixed control answers the effect: in a stress-controlled test the strain rate changes, not the controlled stress),
+evaluated at the recorded states, and J = ∂F_on/∂y the linearised response that makes the difference decay (a
+relaxing state, fading memory) or grow (dense sand sheared undrained). ``z`` is the state the effect owns and the
+run without it does not evolve (intergranular strain h, a dynamic granular temperature T_g): it is integrated along
+the path with the twin's own state rates at the twin's own strain rate (exponential Euler per component, so a stiff
+T_g is followed as it settles), and the forcing of a stretch is taken at z's mean over it. The relative contribution
+is then max_k |σ_on(y_k + δ_k ⊕ z_k) − σ_k| / max_k |σ_k| over the output rows, as the rerun would measure it.
+
+Cost: the recorded path is cut into **pieces**: whole output rows of one segment while the state changes by at most
+:data:`WINDOW` (relative to its largest size over the run), shorter where the effect's own state moves by more than
+:data:`EFFECT_PIECE` of its resolution scale (the first ~R of strain after a reversal for h, the settling of T_g).
+Each piece costs two right-hand sides (F_off and F_on at its middle, the state interpolated linearly between the
+rows) and one more for J's action on δ (a directional difference of F_on along δ, which corrects a stored J in that
+direction: a rank-one, "good Broyden" update). The full J (forward differences in the components that feed back)
+is computed again only when the state moved by :data:`JACOBIAN_AGE`, the strain rate turned or the segment changed.
+δ is advanced over a piece by the trapezoidal rule in sub-steps with |h λ| ≤ 1/2 (λ bounded by the scaled ∞-norm
+of J), implicit Euler where even 64 sub-steps cannot resolve a stiff mode (which has then decayed anyway).
+
+Where the linearisation cannot hold: near a flow surface (the mixed control's |b|_m → 1, gshlab.engine.control)
+an infinitesimal change of state changes the strain rate without bound, so a first-order perturbation says
+nothing; pieces whose off-run is within :data:`FLOW_MARGIN` of it carry δ and z through unchanged. Where one output
+row interval spans more than a piece's change of state, the states between the rows are interpolated linearly,
+and the estimate is only as good as that interpolation.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..jit import kernel
+from ..models import dispatch
+from ..tensor import k_ip_m
+from .control import ControlProblem
+from .linalg import lu_factor6, lu_solve6
+from .rhs import make_work, rhs
+from .status import STATUS_OK
+
+#: a piece spans whole rows while the state moves by at most this fraction of its largest size over the run
+WINDOW = 0.2
+#: the full Jacobian is computed again when the state moved by this fraction since it was (or the strain rate turned
+#: by TURN, or the segment changed); in between it is corrected along δ at every piece
+JACOBIAN_AGE = 0.3
+TURN = 0.01  # 1 − cos of the angle between the strain rate and the one the Jacobian was taken at
+#: a piece ends where the effect's own state moved by this fraction of its resolution scale ...
+EFFECT_PIECE = 1.0
+#: ... and that state is integrated in sub-steps that move it by at most this fraction
+EFFECT_STEP = 0.05
+#: pieces closer than this to the flow surface (1 − |b|_m) carry the perturbation through unchanged
+FLOW_MARGIN = 0.1
+MAX_SUBSTEPS = 64  # trapezoidal sub-steps of δ per stretch between rows; beyond them implicit Euler
+FD_STEP = 1.4901161193847656e-08  # √(machine epsilon)
+#: counters of :func:`perturbation` (``stats``): right-hand sides, Jacobians, pieces, pieces at a flow surface
+RHS, JACOBIANS, PIECES, FROZEN = 0, 1, 2, 3
+
+
+@kernel
+def _interpolate(Y, t, k, tau, y):
+    """y = the state at time tau in row interval k (t[k−1] ≤ tau ≤ t[k]), linear between the rows."""
+    span = t[k] - t[k - 1]
+    w = (tau - t[k - 1]) / span if span > 0.0 else 1.0
+    for i in range(y.size):
+        y[i] = (1.0 - w) * Y[k - 1, i] + w * Y[k, i]
+
+
+@kernel
+def _row_after(t, tau, k):
+    """The row interval that holds tau + 0: the first k ≥ the given one with t[k] > tau (or the last row)."""
+    while k + 1 < t.size and t[k] <= tau:
+        k += 1
+    return k
+
+
+@kernel
+def _moved(y0, y1, fb, blk, floor):
+    """How far the state moved from y0 to y1: the largest change of a block of the fed-back components (the void
+    ratio; each model variable: ``blk`` holds the block starts within ``fb``), relative to the block's size at y0
+    (at least ``floor`` of the block, a tenth of its largest size over the run; the void ratio's is 1)."""
+    c = 0.0
+    for b in range(blk.size - 1):
+        size = 0.0
+        diff = 0.0
+        for i in range(blk[b], blk[b + 1]):
+            size += y0[fb[i]] * y0[fb[i]]
+            diff += (y1[fb[i]] - y0[fb[i]]) ** 2
+        c = max(c, math.sqrt(diff) / max(math.sqrt(size), floor[b]))
+    return c
+
+
+@kernel
+def _flow_margin(work, m):
+    """1 − |b|_m of the last control solve in ``work`` (1 where the rate form has no cone term)."""
+    for i in range(6):
+        if work.lam[i] != 0.0:
+            return 1.0 - math.sqrt(max(k_ip_m(work.b, work.b, m), 0.0))
+    return 1.0
+
+
+@kernel
+def _resolution(a, b, nD, z):
+    """The scale on which an effect's state matters: a + b|D| (intergranular strain: a fraction of R; the
+    granular temperature: its stationary value c|D|), or half its own size where that is 0 (T_g decaying in a
+    hold)."""
+    r = a + b * nD
+    return r if r > 0.0 else 0.5 * abs(z) + 1e-300
+
+
+@kernel
+def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zbar, qd, sd, qp, qdp, zprev, rate0,
+                          z0):
+    """Integrate the effect's state q[zidx] over at most T at the fixed strain rate D with the twin's state rates:
+    exponential Euler per component (the diagonal of ∂ż/∂z by a difference at the start, then from the secant of
+    the last sub-step), sub-steps that move a component by at most EFFECT_STEP of its scale (:func:`_resolution`), stopping once one moved by EFFECT_PIECE of it (not before
+    tmin). Returns the time advanced; zbar gets the mean of the state over it."""
+    nz = zidx.size
+    nD = 0.0
+    for i in range(6):
+        nD += D[i] * D[i]
+    nD = math.sqrt(nD)
+    for i in range(nz):
+        zbar[i] = 0.0
+        z0[i] = q[zidx[i]]
+    t = 0.0
+    steps = 0
+    while t < T and steps < 4000:
+        steps += 1
+        dispatch.state_rates(mid, par, flags, e, q, D, W, sd, qd)
+        dt = T - t
+        for i in range(nz):
+            j = zidx[i]
+            sc = _resolution(za[i], zb[i], nD, q[j])
+            if abs(qd[j]) * dt > EFFECT_STEP * sc:
+                dt = EFFECT_STEP * sc / abs(qd[j])
+        if steps == 1:  # ∂ż/∂z of each component by a difference, then from the secant of the last sub-step
+            for i in range(qp.size):
+                qp[i] = q[i]
+            for i in range(nz):
+                j = zidx[i]
+                step = 1e-7 * _resolution(za[i], zb[i], nD, q[j])
+                qp[j] = q[j] + step
+                dispatch.state_rates(mid, par, flags, e, qp, D, W, sd, qdp)
+                qp[j] = q[j]
+                zprev[i] = q[j] + step
+                rate0[i] = qdp[j]
+        for i in range(nz):
+            j = zidx[i]
+            jac = (qd[j] - rate0[i]) / (q[j] - zprev[i]) if q[j] != zprev[i] else 0.0
+            x = -jac * dt  # > 0 where the component decays towards its equilibrium
+            zprev[i] = q[j]
+            rate0[i] = qd[j]
+            if x > 1e-8:
+                e1 = (1.0 - math.exp(-x)) / x
+                zbar[i] += dt * (q[j] + dt * qd[j] * (1.0 - e1) / x)
+                qp[j] = q[j] + dt * qd[j] * e1
+            else:
+                zbar[i] += dt * (q[j] + 0.5 * dt * qd[j])
+                qp[j] = q[j] + dt * qd[j]
+        for i in range(nz):
+            q[zidx[i]] = qp[zidx[i]]
+        t += dt
+        done = False
+        for i in range(nz):
+            j = zidx[i]
+            if abs(q[j] - z0[i]) > EFFECT_PIECE * _resolution(za[i], zb[i], nD, z0[i]):
+                done = True
+        if done and t >= tmin:
+            break
+    for i in range(nz):
+        zbar[i] = zbar[i] / t if t > 0.0 else q[zidx[i]]
+    return t
+
+
+@kernel
+def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on):
+    """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress)."""
+    for i in range(Y.shape[1]):
+        yon[i] = Y[k, i]
+    for i in range(fb.size):
+        yon[fb[i]] += delta[i]
+    for i in range(nz):
+        yon[7 + zidx[i]] = z[i]
+    dispatch.stress(mid, par, flags_on, yon[6], yon[7:], s_on)
+    acc = 0.0
+    for i in range(6):
+        acc += (s_on[i] - sig[k, i]) ** 2
+    return math.sqrt(acc)
+
+
+@kernel
+def _with(y, fb, delta, zidx, nz, z, out):
+    """out = y + δ in the fed-back components, with the effect's state z."""
+    for i in range(y.size):
+        out[i] = y[i]
+    for i in range(fb.size):
+        out[fb[i]] += delta[i]
+    for i in range(nz):
+        out[7 + zidx[i]] = z[i]
+
+
+@kernel
+def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, scale, blk,
+                  floor, zidx, nz, za, zb, y0_on, out, stats):
+    """The first-order perturbations of the recorded rows ``Y`` (times ``t``, the segment of each row ``rowseg``,
+    the recorded stresses ``sig``; the segments' controls ``S``, ``E``, ``xdot``, ``spin`` stacked) by switching
+    the model's effect flags from ``flags_off`` to each ``flags_on[j]`` (module docstring); the pieces, the run's own
+    right-hand sides and the Jacobian are shared by all effects. ``fb``: the components of y that feed back (the
+    void ratio and the model state the rate form reads), ``scale`` their sizes, ``blk`` and ``floor`` their blocks
+    (:func:`_moved`); per effect j: ``zidx[j, :nz[j]]`` its own state (indices into q) with resolution scales
+    ``za``, ``zb``, and ``y0_on[j]`` the twin's start. out[j, k] = |σ_on − σ_k| at row k."""
+    n, ny = Y.shape
+    ne = flags_on.size
+    nf = fb.size
+    nq = ny - 7
+    zmax = zidx.shape[1]
+    work = make_work(nq)
+    y = np.empty(ny)
+    ya = np.empty(ny)
+    yon = np.empty(ny)
+    yp = np.empty(ny)
+    f0 = np.empty(ny)
+    f1 = np.empty(ny)
+    fp = np.empty(ny)
+    D = np.zeros(6)
+    Dc = np.zeros(6)
+    Dz = np.zeros(6)
+    dD_prev = np.zeros(6)
+    DJ = np.zeros(6)
+    yJ = np.zeros(ny)
+    Don = np.zeros((ne, 6))
+    dD = np.zeros((ne, 6))
+    J = np.zeros((nf, nf))
+    M = np.zeros((nf, nf))
+    LU = np.zeros((nf, nf))
+    piv = np.zeros(nf, dtype=np.int64)
+    delta = np.zeros((ne, nf))
+    frc = np.zeros((ne, nf))
+    moving = np.zeros(ne, dtype=np.bool_)
+    rv = np.empty(nf)
+    zeros = np.zeros(nf)
+    s_on = np.empty(6)
+    qz = np.empty(nq)
+    qd = np.empty(nq)
+    qp = np.empty(nq)
+    qdp = np.empty(nq)
+    sd = np.empty(6)
+    z = np.zeros((ne, zmax))
+    zbar = np.zeros((ne, zmax))
+    z0 = np.empty(zmax)
+    zprev = np.empty(zmax)
+    rate0 = np.empty(zmax)
+    zb_tmp = np.empty(zmax)
+    for j in range(ne):
+        for i in range(nf):
+            delta[j, i] = y0_on[j, fb[i]] - Y[0, fb[i]]
+        for i in range(nz[j]):
+            z[j, i] = y0_on[j, 7 + zidx[j, i]]
+            zbar[j, i] = z[j, i]
+        out[j, 0] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], 0, yon, s_on)
+    H = np.empty((6, 6))
+    lam = np.empty(6)
+    s0 = np.empty(6)
+    _, metric = dispatch.form(mid, par, flags_off, Y[0, 6], Y[0, 7:], Dc, spin[0], H, lam, s0)
+    cp_off = ControlProblem(mid, par, flags_off, pw_off, S[0], E[0], xdot[0], spin[0])
+    have_J = False
+    seg_J = -1
+    lu_h = -1.0
+    cur = -1
+    recorded = 0  # rows 0..recorded hold their values
+    a = t[0]
+    k = _row_after(t, a, 1)
+    pieces = 0
+    while k < n and a < t[n - 1] and pieces < 100 * n + 1000:
+        pieces += 1
+        stats[PIECES] += 1.0
+        s = rowseg[k]
+        _interpolate(Y, t, k, a, ya)
+        if s != cur:
+            cp_off = ControlProblem(mid, par, flags_off, pw_off, S[s], E[s], xdot[s], spin[s])
+            cur = s
+            st0 = rhs(cp_off, ya, D, f0, work)
+            stats[RHS] += 1.0
+            for j in range(ne):  # the twin's strain rate at the segment's start, for its own state
+                for i in range(6):
+                    dD[j, i] = 0.0
+                if nz[j] > 0 and st0 == STATUS_OK:
+                    cp_on = ControlProblem(mid, par, flags_on[j], pw_on[j], S[s], E[s], xdot[s], spin[s])
+                    _with(ya, fb, delta[j], zidx[j], nz[j], z[j], yon)
+                    if rhs(cp_on, yon, Don[j], f1, work) == STATUS_OK:
+                        for i in range(6):
+                            dD[j, i] = Don[j, i] - D[i]
+                    stats[RHS] += 1.0
+        # the piece: whole rows of this segment while the state moves little, shorter where an effect's own
+        # state moves (each effect's state is tried over it from the piece's start; the shortest end wins)
+        kk = k
+        while kk + 1 < n and rowseg[kk + 1] == s and _moved(ya, Y[kk + 1], fb, blk, floor) <= WINDOW:
+            kk += 1
+        b = t[kk]
+        shortest = min(b - a, (t[k] - t[k - 1]) / MAX_SUBSTEPS)
+        km = _row_after(t, 0.5 * (a + b), k)
+        _interpolate(Y, t, km, 0.5 * (a + b), y)
+        ok = rhs(cp_off, y, D, f0, work) == STATUS_OK
+        stats[RHS] += 1.0
+        for j in range(ne):
+            if ok and nz[j] > 0:
+                for i in range(6):
+                    Dz[i] = D[i] + dD[j, i]
+                for i in range(nq):
+                    qz[i] = ya[7 + i]
+                for i in range(nz[j]):
+                    qz[zidx[j, i]] = z[j, i]
+                adv = _advance_effect_state(mid, par, flags_on[j], ya[6], qz, zidx[j, :nz[j]], za[j], zb[j], Dz,
+                                            spin[s], b - a, shortest, zb_tmp, qd, sd, qp, qdp, zprev, rate0, z0)
+                if a + adv < b:
+                    b = a + adv
+        if ok and b < t[kk]:
+            km = _row_after(t, 0.5 * (a + b), k)
+            _interpolate(Y, t, km, 0.5 * (a + b), y)
+            ok = rhs(cp_off, y, D, f0, work) == STATUS_OK
+            stats[RHS] += 1.0
+        if ok and _flow_margin(work, metric) < FLOW_MARGIN:
+            ok = False  # carry the perturbations through unchanged
+            stats[FROZEN] += 1.0
+        any_moving = False
+        for j in range(ne):
+            moving[j] = False
+            if not ok:
+                continue
+            cp_on = ControlProblem(mid, par, flags_on[j], pw_on[j], S[s], E[s], xdot[s], spin[s])
+            for i in range(6):
+                Dz[i] = D[i] + dD[j, i]
+            good = True
+            prev = 0.0
+            for rep in range(4):
+                if nz[j] > 0:  # the effect's state over [a, b] at the twin's strain rate (guessed, then solved)
+                    for i in range(nq):
+                        qz[i] = ya[7 + i]
+                    for i in range(nz[j]):
+                        qz[zidx[j, i]] = z[j, i]
+                    _advance_effect_state(mid, par, flags_on[j], ya[6], qz, zidx[j, :nz[j]], za[j], zb[j], Dz,
+                                          spin[s], b - a, b - a, zb_tmp, qd, sd, qp, qdp, zprev, rate0, z0)
+                    for i in range(nz[j]):
+                        zbar[j, i] = zb_tmp[i]
+                _with(y, fb, zeros, zidx[j], nz[j], zbar[j], yon)  # at the recorded state
+                good = rhs(cp_on, yon, Don[j], f1, work) == STATUS_OK
+                stats[RHS] += 1.0
+                if not good or nz[j] == 0 or rep == 3:
+                    break
+                # the twin's strain rate for the state it produced: a fixed point D = D_on(D), found by successive
+                # substitution, accelerated by Aitken's extrapolation where it converges slowly (a state in
+                # equilibrium with a strain rate the control hardly pins, as near a flow surface)
+                miss = 0.0
+                size = 0.0
+                cross = 0.0
+                for i in range(6):
+                    r = Don[j, i] - Dz[i]
+                    miss += r * r
+                    cross += r * dD_prev[i]
+                    size += Dz[i] * Dz[i]
+                    dD_prev[i] = r
+                if miss <= 1e-6 * size:
+                    break
+                rate = cross / prev if prev > 0.0 else 0.0
+                gain = rate / (1.0 - rate) if 0.0 < rate < 0.99 else 0.0
+                for i in range(6):
+                    Dz[i] = Don[j, i] + gain * dD_prev[i]
+                prev = miss
+            if not good:
+                continue
+            for i in range(nz[j]):
+                z[j, i] = qz[zidx[j, i]]
+            for i in range(6):
+                dD[j, i] = Don[j, i] - D[i]
+            for i in range(nf):
+                frc[j, i] = f1[fb[i]] - f0[fb[i]]
+                if frc[j, i] != 0.0 or delta[j, i] != 0.0:
+                    moving[j] = True
+            any_moving = any_moving or moving[j]
+        if any_moving:
+            fresh = not have_J or s != seg_J
+            if not fresh:
+                dot = 0.0
+                n1 = 0.0
+                n2 = 0.0
+                for i in range(6):
+                    dot += D[i] * DJ[i]
+                    n1 += D[i] * D[i]
+                    n2 += DJ[i] * DJ[i]
+                fresh = _moved(yJ, y, fb, blk, floor) > JACOBIAN_AGE or dot < (1.0 - TURN) * math.sqrt(n1 * n2)
+            if fresh:  # J = ∂F_off/∂y by forward differences in the fed-back components
+                for i in range(ny):
+                    yp[i] = y[i]
+                for jj in range(nf):
+                    col = fb[jj]
+                    h = FD_STEP * max(abs(y[col]), scale[jj])
+                    yp[col] = y[col] + h
+                    for i in range(6):
+                        Dc[i] = D[i]
+                    st = rhs(cp_off, yp, Dc, fp, work)
+                    yp[col] = y[col]
+                    for i in range(nf):
+                        J[i, jj] = (fp[fb[i]] - f0[fb[i]]) / h if st == STATUS_OK else 0.0
+                stats[RHS] += nf
+                stats[JACOBIANS] += 1.0
+                have_J = True
+                seg_J = s
+                lu_h = -1.0
+                for i in range(ny):
+                    yJ[i] = y[i]
+                for i in range(6):
+                    DJ[i] = D[i]
+        rho = 0.0  # a bound of |λ| of J in the scaled components
+        if any_moving:
+            for i in range(nf):
+                acc = 0.0
+                for jj in range(nf):
+                    acc += abs(J[i, jj]) * scale[jj] / scale[i]
+                rho = max(rho, acc)
+        # advance every δ from a to b, stopping at every row on the way to record it
+        tau = a
+        kr = k
+        while tau < b:
+            te = min(t[kr], b)
+            dt = te - tau
+            if any_moving and dt > 0.0:
+                m = int(min(float(MAX_SUBSTEPS), max(1.0, math.ceil(2.0 * rho * dt))))
+                h = dt / m
+                theta = 0.5 if rho * h <= 0.5 + 1e-12 else 1.0
+                if h != lu_h:
+                    for i in range(nf):
+                        for jj in range(nf):
+                            M[i, jj] = -theta * h * J[i, jj]
+                        M[i, i] += 1.0
+                    lu_factor6(M, LU, piv)
+                    lu_h = h
+                for j in range(ne):
+                    if not moving[j]:
+                        continue
+                    for it in range(m):
+                        for i in range(nf):
+                            acc = delta[j, i] + h * frc[j, i]
+                            if theta < 1.0:
+                                for jj in range(nf):
+                                    acc += (1.0 - theta) * h * J[i, jj] * delta[j, jj]
+                            rv[i] = acc
+                        lu_solve6(LU, piv, rv, delta[j])
+            tau = te
+            while recorded + 1 < n and t[recorded + 1] <= tau:
+                recorded += 1
+                for j in range(ne):
+                    out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
+                                                      zbar[j] if ok else z[j], recorded, yon, s_on)
+            if kr + 1 < n and te >= t[kr]:
+                kr += 1
+            elif te >= b:
+                break
+        a = b
+        k = _row_after(t, a, k)
+    while recorded + 1 < n:
+        recorded += 1
+        for j in range(ne):
+            out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j],
+                                              recorded, yon, s_on)
+
+
+def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None) -> dict:
+    """{effect: max_k |σ_on − σ_k| / max_k |σ_k|} over the first ``n`` rows of ``res``, if its model were each
+    plan's twin (:class:`gshlab.models.base.AuditPlan`: the same state layout, the effect on; its own ``state`` and
+    ``resolution``), by :func:`perturbations`. ``feedback``: indices into q of the model state the rate form reads
+    (default all). A twin that refuses the run's start (InputError) is left out."""
+    from ..errors import InputError
+
+    model = res.model
+    twins, starts = [], []
+    for eff, plan in plans.items():
+        try:
+            q0 = plan.twin.initial_state(np.asarray(res.start.sigma, float), res.start.e0, **res.start.options)
+        except InputError:
+            continue
+        twins.append((eff, plan))
+        starts.append(np.concatenate([res.y[0, :7], q0]))
+    if not twins:
+        return {}
+    ne = len(twins)
+    zmax = max(1, max(len(p.state) for _, p in twins))
+    zidx = np.zeros((ne, zmax), dtype=np.int64)
+    za, zb = np.zeros((ne, zmax)), np.zeros((ne, zmax))
+    nz = np.zeros(ne, dtype=np.int64)
+    for j, (_, p) in enumerate(twins):
+        nz[j] = len(p.state)
+        zidx[j, :nz[j]] = p.state
+        za[j, :nz[j]] = [r[0] for r in p.resolution]
+        zb[j, :nz[j]] = [r[1] for r in p.resolution]
+    Y = np.ascontiguousarray(res.y[:n])
+    sig = np.ascontiguousarray(res.stress[:n])
+    q_fb = tuple(range(model.nq)) if feedback is None else tuple(feedback)
+    fb = np.array((6,) + tuple(7 + i for i in q_fb), dtype=np.int64)
+    scale, blk, floor = _scales(model, Y, q_fb)
+    S, E, xdot, spin = res.controls
+    out = np.zeros((ne, n))
+    perturbations(int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise),
+                  np.array([p.twin.flags for _, p in twins], dtype=np.int64),
+                  np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
+                  np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64), sig, fb, scale,
+                  blk, floor, zidx, nz, za, zb, np.array(starts), out, np.zeros(4) if stats is None else stats)
+    top = float(np.sqrt((sig * sig).sum(axis=1)).max())
+    return {eff: (float(out[j].max()) / top if top > 0.0 else 0.0) for j, (eff, _) in enumerate(twins)}
+
+
+def _scales(model, Y, q_fb) -> tuple:
+    """The fed-back components' sizes over the run (the void ratio's 1; a model variable's the largest norm of its
+    block over the rows, at least the variable's declared scale), the blocks' starts within them and the blocks'
+    floors of :func:`_moved` (a tenth of their largest size; 1 for the void ratio)."""
+    scale, starts, floor = [1.0], [0, 1], [1.0]
+    start = 0
+    for v in model.internal:
+        mine = [i for i in range(start, start + v.size) if i in q_fb]
+        if mine:
+            block = Y[:, [7 + i for i in mine]]
+            size = max(float(np.sqrt((block * block).sum(axis=1)).max()), v.scale if math.isfinite(v.scale) else 0.0,
+                       1e-300)
+            scale.extend([size] * len(mine))
+            starts.append(starts[-1] + len(mine))
+            floor.append(0.1 * size)
+        start += v.size
+    return np.array(scale), np.array(starts, dtype=np.int64), np.array(floor)
