@@ -119,3 +119,42 @@ def test_strict_types_in_python():
                 dict(params={"hs": True}), dict(effects=5), dict(sigma0="100,50")):
         with pytest.raises(gshlab.InputError):
             gshlab.triaxial(**bad)
+
+
+def test_a_shear_path_keeps_the_full_tensors(cli, tmp_path):
+    """A TOML path with shear writes sig_11 ... sig_12 and eps_11 ... eps_12 (tensor components): for the linear
+    elastic reference sheared by ε_12 at held normal strains, σ_12 = 2G ε_12 exactly."""
+    f = tmp_path / "shear.toml"
+    f.write_text("model = 'elastic'\nmaterial = 'reference-elastic'\n[[segment]]\neps_12 = {by = 0.001}\n"
+                 "eps_a = 'hold'\neps_r = 'hold'\npoints = 4\n")
+    code, out, err = cli("run", f, "--csv", "-")
+    assert code == 0, err
+    df = pd.read_csv(StringIO(out))
+    tensors = [f"{x}_{ij}" for x in ("sig", "eps") for ij in ("11", "22", "33", "23", "13", "12")]
+    assert set(tensors) <= set(df.columns) and list(df.columns[:12])[0] == "model"
+    G = 1e5 / (2 * 1.25)  # E = 1e5 kPa, nu = 0.25
+    assert df.eps_12.iloc[-1] == pytest.approx(0.001, rel=1e-12)
+    assert df.sig_12.iloc[-1] == pytest.approx(2 * G * 0.001, rel=1e-9)
+    assert (df.sig_23 == 0).all() and df.sig_11.iloc[-1] == pytest.approx(100.0, rel=1e-9)
+    # a coaxial path keeps the axisymmetric table only
+    code, out, err = cli("triaxial", *SMALL, "--csv", "-")
+    assert "sig_12" not in pd.read_csv(StringIO(out)).columns
+
+
+def test_the_lab_bounds_are_the_engines():
+    """The declarations repeat the engine's bounds (the CLI checks them without importing the engine)."""
+    from gshlab.engine.driver import MAX_STEPS_CAP as ENGINE_STEPS
+    from gshlab.engine.path import DURATION_RANGE as ENGINE_DURATIONS
+    from gshlab.tests_lab import options
+
+    assert options.MAX_STEPS_CAP == ENGINE_STEPS and options.DURATION_RANGE == ENGINE_DURATIONS
+    assert options.MAX_STEPS.high == ENGINE_STEPS
+
+
+def test_a_rate_that_makes_a_segment_too_short_or_long_names_the_rate(cli, tmp_path):
+    for args in (("triaxial", "--model", "vw", "--axial-strain", "1e-9", "--rate", "100"),
+                 ("cyclic", "--model", "vw", "--amplitude", "1e-9", "--rate", "100"),
+                 ("oedometer", "--model", "vw", "--stress-rate", "1e6", "--sigma-max", "100.5")):
+        code, out, err = cli(*args, "--csv", tmp_path / "x.csv")
+        assert code == 2 and "--" in err and "rate" in err and "last" in err, (args, err)
+        assert not (tmp_path / "x.csv").exists()

@@ -128,6 +128,8 @@ def _count(v, what: str) -> int:
 
 
 def _finite(v, what: str) -> float:
+    if isinstance(v, bool) or type(v).__name__ == "bool_":  # a boolean is never a number (true is not 1)
+        raise InputError(f"{what}: expected a number, got {v!r}")
     try:
         x = float(v)
     except (TypeError, ValueError):
@@ -309,6 +311,13 @@ class Path:
     @property
     def duration(self) -> float:
         return sum(s.duration for s in self.segments)
+
+    @property
+    def has_shear(self) -> bool:
+        """Whether any segment controls a shear component or carries spin (then the tables hold the full
+        tensors)."""
+        shear = {f"{x}_{ij}" for x in ("sig", "eps") for ij in ("23", "13", "12", "32", "31", "21")}
+        return any(any(s.spin) or any(c.name in shear for c in s.controls) for s in self.segments)
 
     def describe(self) -> list[dict]:
         out = []
