@@ -206,6 +206,69 @@ def _with(y, fb, delta, zidx, nz, z, out):
 
 
 @kernel
+def _add_direction(V, m, w):
+    """Gram–Schmidt (twice) of w against the first m columns of V; a new column where w leaves their span by more
+    than 1e-6 of its size. Returns the new count."""
+    nf = V.shape[0]
+    size = 0.0
+    for i in range(nf):
+        size += w[i] * w[i]
+    if size == 0.0 or m >= nf:
+        return m
+    for rep in range(2):
+        for jj in range(m):
+            dot = 0.0
+            for i in range(nf):
+                dot += w[i] * V[i, jj]
+            for i in range(nf):
+                w[i] -= dot * V[i, jj]
+    left = 0.0
+    for i in range(nf):
+        left += w[i] * w[i]
+    if left <= 1e-12 * size:
+        return m
+    left = math.sqrt(left)
+    for i in range(nf):
+        V[i, m] = w[i] / left
+    return m + 1
+
+
+@kernel
+def _run_basis(Y, y0_on, fb, scale, V, w):
+    """An orthonormal basis (the first columns of V, in components scaled by ``scale``; returns how many) of the
+    directions the run and its twins take in the fed-back components: the recorded states' changes from the start
+    and the twins' starts' offsets (a triaxial path of an isotropic model: the void ratio, the axial and the common
+    lateral component)."""
+    m = 0
+    for k in range(1, Y.shape[0] + y0_on.shape[0]):
+        for i in range(fb.size):
+            row = Y[k, fb[i]] if k < Y.shape[0] else y0_on[k - Y.shape[0], fb[i]]
+            w[i] = (row - Y[0, fb[i]]) / scale[i]
+        m = _add_direction(V, m, w)
+    return m
+
+
+@kernel
+def _directions(V0, m0, frc, delta, moving, scale, Vw, w):
+    """The directions, in components scaled by ``scale``, along which the Jacobian is needed (an orthonormal
+    basis: the first columns of Vw; returns how many): the run's own (``V0``, :func:`_run_basis`) and each moving
+    effect's forcing and perturbation where they leave that span."""
+    nf = Vw.shape[0]
+    for jj in range(m0):
+        for i in range(nf):
+            Vw[i, jj] = V0[i, jj]
+    m = m0
+    for j in range(frc.shape[0]):
+        if moving[j]:
+            for i in range(nf):
+                w[i] = frc[j, i] / scale[i]
+            m = _add_direction(Vw, m, w)
+            for i in range(nf):
+                w[i] = delta[j, i] / scale[i]
+            m = _add_direction(Vw, m, w)
+    return m
+
+@kernel
 def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, scale, blk,
                   floor, zidx, nz, za, zb, y0_on, out, stats):
     """The first-order perturbations of the recorded rows ``Y`` (times ``t``, the segment of each row ``rowseg``,
@@ -237,6 +300,11 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     Don = np.zeros((ne, 6))
     dD = np.zeros((ne, 6))
     J = np.zeros((nf, nf))
+    JV = np.zeros((nf, nf))
+    Vw = np.zeros((nf, nf))
+    wv = np.zeros(nf)
+    V0 = np.zeros((nf, nf))
+    m0 = _run_basis(Y, y0_on, fb, scale, V0, wv)
     M = np.zeros((nf, nf))
     LU = np.zeros((nf, nf))
     piv = np.zeros(nf, dtype=np.int64)
@@ -394,20 +462,25 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                     n1 += D[i] * D[i]
                     n2 += DJ[i] * DJ[i]
                 fresh = _moved(yJ, y, fb, blk, floor) > JACOBIAN_AGE or dot < (1.0 - TURN) * math.sqrt(n1 * n2)
-            if fresh:  # J = ∂F_off/∂y by forward differences in the fed-back components
+            if fresh:  # J = ∂F_off/∂y by forward differences along the directions the perturbations can take
+                m = _directions(V0, m0, frc, delta, moving, scale, Vw, wv)
                 for i in range(ny):
                     yp[i] = y[i]
-                for jj in range(nf):
-                    col = fb[jj]
-                    h = FD_STEP * max(abs(y[col]), scale[jj])
-                    yp[col] = y[col] + h
+                for jj in range(m):
+                    for i in range(nf):
+                        yp[fb[i]] = y[fb[i]] + FD_STEP * scale[i] * Vw[i, jj]
                     for i in range(6):
                         Dc[i] = D[i]
                     st = rhs(cp_off, yp, Dc, fp, work)
-                    yp[col] = y[col]
                     for i in range(nf):
-                        J[i, jj] = (fp[fb[i]] - f0[fb[i]]) / h if st == STATUS_OK else 0.0
-                stats[RHS] += nf
+                        JV[i, jj] = (fp[fb[i]] - f0[fb[i]]) / FD_STEP if st == STATUS_OK else 0.0
+                for i in range(nf):  # J = Σ_j (J s∘v_j) ⊗ (v_j / s): exact on the span, 0 off it
+                    for kk in range(nf):
+                        acc = 0.0
+                        for jj in range(m):
+                            acc += JV[i, jj] * Vw[kk, jj]
+                        J[i, kk] = acc / scale[kk]
+                stats[RHS] += m
                 stats[JACOBIANS] += 1.0
                 have_J = True
                 seg_J = s
@@ -531,3 +604,4 @@ def _scales(model, Y, q_fb) -> tuple:
             floor.append(0.1 * size)
         start += v.size
     return np.array(scale), np.array(starts, dtype=np.int64), np.array(floor)
+
