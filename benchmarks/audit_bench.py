@@ -20,7 +20,7 @@ import json
 import sys
 import time
 
-import numpy as np
+from gshlab.studies.audit_check import effect_rows, path_change, within_bounds
 
 #: lab cases: (name, test, model, options); every effect the model leaves out is checked
 K = {"material": "karlsruhe"}
@@ -68,54 +68,20 @@ QUICK = ("vw triaxial (quick start)", "vw undrained cycles ±5e-5", "gsh drained
 QUICK_BENCH = ("triaxial",)
 
 
-def path_change(off, on) -> float:
-    """max over the rows both have of |σ_on − σ_off| / max |σ_off| (Frobenius norms); where the run without the
-    effect stopped at a limit, not its last row (where the strain rate diverges: the audit's rows, too)."""
-    n = min(len(off.t), len(on.t))
-    if off.stopped is not None and off.stopped.kind == "limit" and len(off.t) > 2:
-        n = min(n, len(off.t) - 1)
-    a, b = off.stress[:n], on.stress[:n]
-    return float(np.linalg.norm(b - a, axis=1).max() / np.linalg.norm(a, axis=1).max())
-
-
 def _row(case, model, effect, off, on, scene=""):
     est = off.dropped.get(effect)
     rerun = path_change(off, on) if on is not None else None
-    if rerun is None:
-        ok = None
-    elif rerun > 1e-3:
-        ok = bool(1.0 / 3.0 <= est / rerun <= 3.0)
-    else:
-        ok = bool(est < 3e-3)
     return {"case": case, "scene": scene, "model": model, "effect": effect, "estimate": est, "rerun": rerun,
-            "ratio": (est / rerun if rerun else None), "ok": ok, "audit_s": off.stats.audit_seconds,
-            "run_s": off.stats.seconds, "rows": len(off.t), "stopped": off.stopped.reason if off.stopped else ""}
+            "ratio": (est / rerun if rerun else None), "ok": within_bounds(est, rerun),
+            "audit_s": off.stats.audit_seconds, "run_s": off.stats.seconds, "audit_rhs": off.stats.audit_rhs_evals,
+            "run_rhs": off.stats.rhs_evals}
 
 
 def lab_rows(name, test, model, options):
-    from gshlab.tests_lab.catalog import TESTS
-
-    lab = TESTS[test]
-    with _quiet():
-        off = lab.lab_run(dict(options, model=model), "api").results[0]
-    rows = []
-    for effect in off.dropped:
-        if effect == "viscosity":
-            rows.append(_row(name, model, effect, off, None))
-            continue
-        extra = {"igs": True} if effect == "igs" else {"effects": _added(off.model, options.get("effects"), effect)}
-        with _quiet():
-            on = lab.lab_run(dict(options, model=model, **extra), "api").results[0]
-        rows.append(_row(name, model, effect, off, on))
-    return rows
-
-
-def _added(model, effects, effect) -> str:
-    """``--effects`` with ``effect`` added: auto,NAME; an explicit list gets NAME (and loses what NAME replaces)."""
-    if not effects:
-        return f"auto,{effect}"
-    on = type(model).with_effects(set(effects.split(",")), [effect])
-    return ",".join(sorted(on - {e.name for e in model.effects if e.replaces == effect}))
+    rows = effect_rows(name, test, dict(options, model=model))
+    return [{"case": name, "scene": "", "model": r["model"], "effect": r["effect"], "estimate": r["estimate"],
+             "rerun": r["rerun"], "ratio": r["ratio"], "ok": r["within_bounds"], "audit_s": r["audit_seconds"],
+             "run_s": r["seconds_auto"], "audit_rhs": r["audit_rhs"], "run_rhs": r["rhs_auto"]} for r in rows]
 
 
 def bench_rows(scenes=None):
@@ -148,20 +114,6 @@ def bench_rows(scenes=None):
     return rows
 
 
-class _quiet:
-    """The lab's warnings go to stderr: keep the table readable."""
-
-    def __enter__(self):
-        import contextlib
-        import io
-
-        self._cm = contextlib.redirect_stderr(io.StringIO())
-        self._cm.__enter__()
-
-    def __exit__(self, *exc):
-        self._cm.__exit__(*exc)
-
-
 def table(quick: bool = False) -> list[dict]:
     import gshlab
 
@@ -180,19 +132,23 @@ def _fmt(x, spec):
 
 def print_table(rows, out=sys.stdout):
     print(f"{'case':50s} {'model':15s} {'effect':14s} {'estimate':>9s} {'rerun':>9s} {'ratio':>6s}  ok   "
-          f"{'audit ms':>8s} {'run ms':>7s}", file=out)
+          f"{'audit ms':>8s} {'run ms':>7s} {'audit rhs':>9s} {'run rhs':>7s}", file=out)
     for r in rows:
         ok = "—" if r["ok"] is None else ("yes" if r["ok"] else "NO")
         print(f"{r['case'][:50]:50s} {r['model']:15s} {r['effect']:14s} {_fmt(r['estimate'], '9.2e')} "
               f"{_fmt(r['rerun'], '9.2e')} {_fmt(r['ratio'], '6.2f')}  {ok:4s} {r['audit_s'] * 1e3:8.2f} "
-              f"{r['run_s'] * 1e3:7.2f}", file=out)
+              f"{r['run_s'] * 1e3:7.2f} {r['audit_rhs']:9d} {r['run_rhs']:7d}", file=out)
     checked = [r for r in rows if r["ok"] is not None]
     runs = {(r["case"], r["model"]): r for r in rows}.values()
     dearer = [r for r in runs if r["audit_s"] > r["run_s"]]
+    more_rhs = [r for r in runs if r["audit_rhs"] > r["run_rhs"]]
     print(f"\n{sum(r['ok'] for r in checked)} of {len(checked)} estimates within the bounds; audit dearer than "
           f"the run in {len(dearer)} of {len(runs)} runs"
           + (": " + ", ".join(f"{r['case']} ({r['audit_s'] * 1e3:.2f} > {r['run_s'] * 1e3:.2f} ms)" for r in dearer)
-             if dearer else ""), file=out)
+             if dearer else "")
+          + f"; more right-hand sides than the run in {len(more_rhs)}; in all: audit "
+            f"{sum(r['audit_s'] for r in runs) * 1e3:.1f} ms against the runs' {sum(r['run_s'] for r in runs) * 1e3:.1f} ms",
+          file=out)
 
 
 def main(argv=None) -> int:

@@ -146,7 +146,7 @@ def against_scipy(repeat):
         ok = [r for r in rows if r["error"] <= target]
         return min(ok, key=lambda r: r["seconds"]) if ok else None
 
-    out = {"scipy_straightforward": scipy_rows, "gshlab": own, "matched": {}}
+    out = {"scipy_straightforward": scipy_rows, "gshlab": own, "matched": {}, "api_call": api_call(scipy_rows, repeat)}
     for target in (1e-4, 1e-6, 1e-8):
         a = cheapest(scipy_rows, target)
         b = cheapest([r for r in own if r["integrator"] == "dopri5"], target)
@@ -157,6 +157,32 @@ def against_scipy(repeat):
                                                "gshlab_engine_seconds": b["engine_seconds"],
                                                "engine_ratio": a["seconds"] / b["engine_seconds"]}
     return out
+
+
+def api_call(scipy_rows, repeat):
+    """The user-facing call as a researcher scripts it, ``gshlab.triaxial(model="vw", tol=1e-6)`` — option checks,
+    model and path, the integration, the audit of the left-out effects and the DataFrame — against the scipy
+    baseline at the same tolerance (rtol 1e-6), both timed in this process; and the same call with the audit off
+    (its cost, the difference)."""
+    import contextlib
+    import io
+
+    import gshlab
+    from gshlab.tests_lab.common import audit_disabled
+
+    def call():
+        with contextlib.redirect_stderr(io.StringIO()):  # the igs warning
+            return gshlab.triaxial(model="vw", tol=1e-6)
+
+    call()
+    with_audit, df = best_of(call, 5 * repeat)
+    with audit_disabled():
+        without, _ = best_of(call, 5 * repeat)
+    scipy_s = next(r["seconds"] for r in scipy_rows if r["rtol"] == 1e-6)
+    meta = df.attrs["gshlab"]["runs"][0]
+    return {"call": 'gshlab.triaxial(model="vw", tol=1e-6)', "seconds": with_audit, "seconds_no_audit": without,
+            "run_seconds": meta["seconds"], "audit_seconds": meta["audit_seconds"], "rows": len(df),
+            "scipy_rtol": 1e-6, "scipy_seconds": scipy_s, "ratio": scipy_s / with_audit}
 
 
 # ---------------------------------------------------------------------------------------------- CLI
@@ -257,6 +283,12 @@ def markdown(rep) -> str:
         lines.append(f"| ≤ {k} | {m['scipy_seconds'] * 1e3:.1f} ms (rtol {m['scipy_rtol']:.0e}) | "
                      f"{m['gshlab_seconds'] * 1e3:.2f} ms (tol {m['gshlab_tol']:.0e}) | {m['ratio']:.0f}× | "
                      f"{m['engine_ratio']:.0f}× |")
+    a = rep["against_scipy"]["api_call"]
+    lines += ["", "| the user-facing call | CPU ms | of which the run | the audit | without the audit | scipy baseline "
+              "(rtol 1e-6) | ratio |", "|---|---|---|---|---|---|---|",
+              f"| `{a['call']}` ({a['rows']} rows, DataFrame) | {a['seconds'] * 1e3:.2f} | {a['run_seconds'] * 1e3:.2f} | "
+              f"{a['audit_seconds'] * 1e3:.2f} | {a['seconds_no_audit'] * 1e3:.2f} | {a['scipy_seconds'] * 1e3:.1f} ms | "
+              f"1/{a['ratio']:.0f} |"]
     lines += ["", "| command | min | median |", "|---|---|---|"]
     for c in rep["cli"]:
         lines.append(f"| `{c['command']}` | {c['min_s']:.2f} s | {c['median_s']:.2f} s |")

@@ -246,19 +246,25 @@ def test_small_amplitude_story_with_gsh_beside(cli, tmp_path):
     assert m.loc["gsh", "dp_per_cycle"] < 0.0
 
 
-def test_every_scene_auto_and_all_agree_within_the_dropped_estimates_and_auto_is_not_dearer():
-    from gshlab.scenes import SCENE_RUNS, saving_table
+def test_every_scene_s_audit_is_within_bounds_of_the_rerun_and_auto_is_not_dearer():
+    """Each lab scene's standard test, per model: every left-out effect's estimate against the rerun with it on
+    (within a factor 3, or below 3e-3 where the rerun is below 1e-3); the audit evaluates fewer right-hand sides
+    than the run itself; auto evaluates no more than all (strictly fewer where GSH drops its stiff T_g equation)."""
+    from gshlab.scenes import SCENE_RUNS
+    from gshlab.studies.audit_check import audit_table
 
-    t = saving_table(models=("gsh", "vw", "kolymbas"))
+    t = audit_table(models=("gsh", "vw", "kolymbas"))
     assert set(t.scene) == set(SCENE_RUNS)
-    for _, r in t.iterrows():  # the audit's estimate of what auto left out against the rerun with everything
-        if r.stress_difference > 1e-3:
-            assert 1 / 3 <= r.dropped_estimate / r.stress_difference <= 3, (r.scene, r.model)
-        else:
-            assert r.dropped_estimate < 3e-3, (r.scene, r.model)
+    checked = t[t.within_bounds.notna()]
+    assert len(checked) >= 2 * len(SCENE_RUNS)
+    bad = checked[~checked.within_bounds.astype(bool)]
+    assert bad.empty, bad[["scene", "model", "effect", "estimate", "rerun"]].to_string()
+    for _, r in t.drop_duplicates(["scene", "model"]).iterrows():
+        assert r.audit_rhs <= r.rhs_auto, (r.scene, r.model)
         assert r.rhs_auto <= r.rhs_all, (r.scene, r.model)
         if r.effects_auto != r.effects_all and r.model == "gsh":
             assert r.rhs_auto < r.rhs_all  # auto dropped the stiff T_g equation: strictly cheaper
+    assert (t.audit_seconds > 0).sum() >= len(SCENE_RUNS)
 
 
 def test_python_api_moduli_and_yield_surface_mirror_the_cli(cli):

@@ -20,12 +20,18 @@ SCENE_NAMES = ("triaxial", "oedometer", "cyclic", "stiff", "stiff-gsh")
 @click.option("--integrator", "integrators", multiple=True, help="only these integrators (repeatable)")
 @click.option("--repeat", default=None, type=click.IntRange(1, 100),
               help="best-of-N timing (default 3, quick 1; 1 to 100)")
-def bench(quick, csv_path, plot_path, scenes, integrators, repeat):
+@click.option("--audit-csv", "audit_path", default=None,
+              help="write the audit table here: per lab scene, model and left-out effect the audit's estimate against "
+                   "the rerun with the effect on, and the cost of auto + audit against every effect on (the summary "
+                   "line is always printed)")
+def bench(quick, csv_path, plot_path, scenes, integrators, repeat, audit_path):
     """Work-precision data and diagrams: every integrator's error against a converged reference vs CPU time."""
     from ..io import OutputPlan, write_csv
     from ..studies.bench import run_bench, work_precision_figure
 
-    outputs = OutputPlan({"csv": csv_path, "plot": plot_path})
+    from ..studies.audit_check import audit_table, summary
+
+    outputs = OutputPlan({"csv": csv_path, "plot": plot_path, "audit-csv": audit_path})
 
     def log(msg):
         click.echo(msg, err=True)
@@ -39,6 +45,11 @@ def bench(quick, csv_path, plot_path, scenes, integrators, repeat):
         from ..plot import save
 
         save(work_precision_figure(df), outputs.target("plot"))
+    log("the audit against the rerun, per lab scene and model (gshlab.studies.audit_check):")
+    audits = audit_table(log=log)
+    if audit_path:
+        write_csv(audits, outputs.target("audit-csv"))
+    log(summary(audits))
     log(f"gshlab bench: {len(df)} runs in {time.perf_counter() - t0:.1f} s")
     if not csv_path:
         click.echo(df.to_string(index=False), file=sys.stdout)

@@ -33,6 +33,7 @@ and the estimate is only as good as that interpolation.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -549,6 +550,7 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None) 
     ``resolution``), by :func:`perturbations`. ``feedback``: indices into q of the model state the rate form reads
     (default all). A twin that refuses the run's start (InputError) is left out."""
     from ..errors import InputError
+    from ..jit import compile_for, is_compiled
 
     model = res.model
     twins, starts = [], []
@@ -578,11 +580,16 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None) 
     scale, blk, floor = _scales(model, Y, q_fb)
     S, E, xdot, spin = res.controls
     out = np.zeros((ne, n))
-    perturbations(int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise),
-                  np.array([p.twin.flags for _, p in twins], dtype=np.int64),
-                  np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
-                  np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64), sig, fb, scale,
-                  blk, floor, zidx, nz, za, zb, np.array(starts), out, np.zeros(4) if stats is None else stats)
+    args = (int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise),
+            np.array([p.twin.flags for _, p in twins], dtype=np.int64),
+            np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
+            np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64), sig, fb, scale, blk,
+            floor, zidx, nz, za, zb, np.array(starts), out, np.zeros(4) if stats is None else stats)
+    if not is_compiled(perturbations):  # loading the kernel is the process's first-use cost, not the audit's
+        tic = time.perf_counter()
+        compile_for(perturbations, args)
+        res.stats.compile_seconds += time.perf_counter() - tic
+    perturbations(*args)
     top = float(np.sqrt((sig * sig).sum(axis=1)).max())
     return {eff: (float(out[j].max()) / top if top > 0.0 else 0.0) for j, (eff, _) in enumerate(twins)}
 

@@ -23,6 +23,9 @@ class RunStats:
     seconds: float = 0.0
     compile_seconds: float = 0.0
     audit_seconds: float = 0.0  # the estimate of what the left-out effects would have contributed (after the run)
+    #: the right-hand sides the audit evaluated (each a control solve, as the run's; the left-out effects' own
+    #: state rates and the rows' stresses it also evaluates are cheaper and not counted)
+    audit_rhs_evals: int = 0
     error_estimate: float = 0.0
     control_iterations: int = 0
     control_residual: float = 0.0
@@ -40,6 +43,7 @@ class RunStats:
     def as_dict(self) -> dict:
         return {"steps": self.steps, "rejected_steps": self.rejected, "rhs_evals": self.rhs_evals,
                 "seconds": self.seconds, "compile_seconds": self.compile_seconds, "audit_seconds": self.audit_seconds,
+                "audit_rhs_evals": self.audit_rhs_evals,
                 "error_estimate": self.error_estimate,
                 "control_iterations_max": self.control_iterations, "control_residual_max": self.control_residual,
                 "jacobians": self.jacobians}

@@ -327,13 +327,18 @@ class LabRun:
         return pd.concat([f[shared] for f in frames], ignore_index=True, sort=False)
 
     def _frames(self) -> list:
-        """Each model's table, with the material it ran with (the column ``material``)."""
-        out = []
-        for r in self.results:
-            f = r.frame()
-            f["material"] = getattr(r.model, "material", "") or ""
-            out.append(f)
-        return out
+        """Each model's table, with the material it ran with (the column ``material``); built once per set of
+        results (the table and the metadata both read them)."""
+        key = tuple(id(r) for r in self.results)
+        cached = self.__dict__.get("_frames_cache")
+        if cached is None or cached[0] != key:
+            out = []
+            for r in self.results:
+                f = r.frame()
+                f["material"] = getattr(r.model, "material", "") or ""
+                out.append(f)
+            cached = self.__dict__["_frames_cache"] = (key, out)
+        return cached[1]
 
     def columns_left_out(self) -> list[str]:
         frames = self._frames()
@@ -468,10 +473,10 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     import sys
     import time
 
-    from ..engine.audit import relative_contributions
+    from ..engine.audit import RHS, relative_contributions
     from ..scenes import allowance, rerun_hint
 
-    tic = time.perf_counter()
+    tic, loading = time.perf_counter(), res.stats.compile_seconds
     model = res.model
     off = [e for e in model.effect_names() if e not in model.effects_on]
     n = len(res.t)
@@ -493,10 +498,12 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
         else:
             twins[eff] = plan
     if twins:  # a twin that refuses this start (a void ratio outside its bounds) gets no estimate
-        dropped.update(relative_contributions(res, n, twins, model.audit_feedback()))
+        counts = np.zeros(4)
+        dropped.update(relative_contributions(res, n, twins, model.audit_feedback(), counts))
+        res.stats.audit_rhs_evals = int(counts[RHS])
     dropped = {eff: dropped[eff] for eff in off if eff in dropped}
     res.dropped = dropped
-    res.stats.audit_seconds = time.perf_counter() - tic
+    res.stats.audit_seconds = time.perf_counter() - tic - (res.stats.compile_seconds - loading)
     if not auto:
         return  # the user chose the effects: report what was left out, do not warn
     values = values or {}
@@ -507,7 +514,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
                 f"{model.label}: leaving out '{eff}' changes the stress path by about {v:.2g} (relative), more than "
                 f"the {limit:.2g} accepted here; "
                 f"{rerun_hint(eff, values.get('_source', 'api'), scene, model.label, values)}")
-            print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr)
+            print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
 
 
 def _direct_contribution(res, n: int, stress_of_rates) -> float:

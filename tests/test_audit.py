@@ -1,0 +1,110 @@
+"""The audit of left-out effects (gshlab.engine.audit, docs/effects.md): its estimates against the rerun with the
+effect switched on, from both sides, on the cases that were 20-200 times off and on paths chosen to stress it
+(reversals, dense and loose states, undrained and stress-controlled cycles, spin); its warnings spelled for where
+they are read; its cost recorded in the JSON. The lab scenes' standard tests are checked in tests/test_lab.py."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import gshlab
+from gshlab.studies.audit_check import effect_rows, within_bounds
+
+K = {"material": "karlsruhe"}
+G = {"material": "karlsruhe-gshfit"}
+CASES = {
+    # the issue's cases: estimates were 4.66 (rerun 0.12-0.15), 4.4 (0.19) and 1.0 (0.0047)
+    "vw triaxial, the quick start": ("triaxial", dict(K, model="vw")),
+    "vw undrained strain cycles ±5e-5": ("cyclic", dict(K, model="vw", amplitude=5e-5)),
+    "gsh drained strain cycles ±3e-5": ("cyclic", dict(K, model="gsh", amplitude=3e-5, drained=True)),
+    # reversals, states, controls
+    "vw oedometer load-unload-reload": ("oedometer", dict(K, model="vw", sigma_max=500.0, unload_to=100.0,
+                                                          reload_to=800.0)),
+    "vw undrained triaxial, dense": ("triaxial", dict(K, model="vw", drained=False, axial_strain=0.05, e0=0.6)),
+    "vw drained stress cycles": ("cyclic", dict(K, model="vw", control="stress", q_amplitude=30.0, drained=True,
+                                                cycles=3)),
+    "gsh undrained triaxial (vw-fitted)": ("triaxial", dict(G, model="gsh", drained=False, axial_strain=0.05)),
+    # effects the user left out by an explicit list, spin included
+    "vw DSS without jaumann": ("dss", dict(K, model="vw", gamma_max=0.05, k0=0.5, effects="base,density")),
+    "gsh triaxial without density": ("triaxial", dict(G, model="gsh", axial_strain=0.05,
+                                                      effects="elasticity,relaxation,tg_stationary,convective")),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_every_estimate_is_within_a_factor_3_of_the_rerun(case):
+    test, options = CASES[case]
+    rows = effect_rows(case, test, options)
+    assert rows
+    checked = [r for r in rows if r["within_bounds"] is not None]
+    assert checked
+    for r in checked:
+        assert r["within_bounds"], r
+    for r in rows:  # the audit recorded what it cost
+        assert 0.0 < r["audit_seconds"] and 0 <= r["audit_rhs"]
+
+
+def test_the_issue_s_cases_are_now_informative():
+    """The quick start's vw: igs changes the path by 0.12-0.15 (the rerun) and the estimate says so, not 4.66."""
+    r = {x["effect"]: x for x in effect_rows("vw", "triaxial", dict(K, model="vw"))}["igs"]
+    assert 0.1 < r["rerun"] < 0.2 and 0.05 < r["estimate"] < 0.45
+    r = {x["effect"]: x for x in effect_rows("gsh", "cyclic", dict(K, model="gsh", amplitude=3e-5,
+                                                                 drained=True))}["tg_dynamic"]
+    assert 1e-3 < r["rerun"] < 1e-2 and r["rerun"] / 3 < r["estimate"] < 3 * r["rerun"]
+
+
+def test_within_bounds_is_two_sided():
+    assert within_bounds(0.1, 0.1) and within_bounds(0.3, 0.1) and within_bounds(0.034, 0.1)
+    assert not within_bounds(0.31, 0.1) and not within_bounds(0.03, 0.1)  # far above and far below
+    assert within_bounds(2.9e-3, 1e-4) and not within_bounds(3.1e-3, 1e-4)
+    assert within_bounds(1.0, None) is None
+
+
+def test_the_json_records_the_audit_and_its_cost(cli, tmp_path):
+    code, out, err = cli("triaxial", "--model", "vw,gsh", "--material", "karlsruhe", "--json", tmp_path / "r.json",
+                         "--csv", tmp_path / "r.csv")
+    assert code == 0, err
+    meta = json.loads((tmp_path / "r.json").read_text())
+    for run in meta["runs"]:
+        assert set(run["dropped"]) and run["audit_seconds"] > 0.0
+        assert 0 < run["audit_rhs_evals"] <= run["rhs_evals"], run["model"]
+    assert meta["dropped"]["vw"]["igs"] > 0.01
+
+
+def test_a_warning_s_advice_works_where_it_is_read(cli, tmp_path, capsys):
+    """The vw run leaves out intergranular strain (about 0.15 of the path, more than the scene's 1 %): the CLI
+    names the option, Python the keyword, a run file its key; each of them then runs, and then without that warning."""
+    code, out, err = cli("triaxial", "--model", "vw", "--csv", tmp_path / "a.csv")
+    assert code == 0 and "leaving out 'igs'" in err and "rerun with --igs (or --model vw+igs)" in err
+    code, out, err = cli("triaxial", "--model", "vw", "--igs", "--csv", tmp_path / "b.csv")
+    assert code == 0 and "leaving out 'igs'" not in err
+
+    df = gshlab.triaxial(model="vw")
+    err = capsys.readouterr().err
+    assert 'pass igs=True (or model="vw+igs")' in err and "--igs" not in err
+    assert any("igs=True" in w for w in df.attrs["gshlab"]["warnings"])
+    gshlab.triaxial(model="vw", igs=True)
+    assert "leaving out 'igs'" not in capsys.readouterr().err
+
+    f = tmp_path / "p.toml"
+    f.write_text('model = "vw"\nmaterial = "karlsruhe"\n[[segment]]\neps_a = {by = 0.05}\nsig_r = "hold"\n')
+    code, out, err = cli("run", f, "--csv", tmp_path / "c.csv")
+    assert code == 0 and "set igs = true in the run file" in err
+    f.write_text('model = "vw"\nmaterial = "karlsruhe"\nigs = true\n[[segment]]\neps_a = {by = 0.05}\n'
+                 'sig_r = "hold"\n')
+    code, out, err = cli("run", f, "--csv", tmp_path / "d.csv")
+    assert code == 0 and "leaving out 'igs'" not in err
+
+
+def test_an_effect_switched_off_by_the_user_is_reported_not_warned(cli, tmp_path):
+    code, out, err = cli("triaxial", "--model", "vw", "--effects", "base", "--axial-strain", "0.05", "--json",
+                         tmp_path / "r.json", "--csv", tmp_path / "r.csv")
+    assert code == 0 and "leaving out" not in err
+    meta = json.loads((tmp_path / "r.json").read_text())
+    assert meta["dropped"]["vw"]["density"] > 0.01 and not meta["warnings"]
+
+
+def test_no_effect_is_reported_without_a_warning_threshold(cli):
+    code, out, err = cli("scenes")
+    assert code == 0 and "not warned" not in out and "accepted contributions" in out
