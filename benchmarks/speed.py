@@ -146,7 +146,8 @@ def against_scipy(repeat):
         ok = [r for r in rows if r["error"] <= target]
         return min(ok, key=lambda r: r["seconds"]) if ok else None
 
-    out = {"scipy_straightforward": scipy_rows, "gshlab": own, "matched": {}, "api_call": api_call(scipy_rows, repeat)}
+    out = {"scipy_straightforward": scipy_rows, "gshlab": own, "matched": {},
+           "api_call": api_call(scipy_rows, own, repeat)}
     for target in (1e-4, 1e-6, 1e-8):
         a = cheapest(scipy_rows, target)
         b = cheapest([r for r in own if r["integrator"] == "dopri5"], target)
@@ -159,11 +160,12 @@ def against_scipy(repeat):
     return out
 
 
-def api_call(scipy_rows, repeat):
+def api_call(scipy_rows, own, repeat):
     """The user-facing call as a researcher scripts it, ``gshlab.triaxial(model="vw", tol=1e-6)`` — option checks,
     model and path, the integration, the audit of the left-out effects and the DataFrame — against the scipy
-    baseline at the same tolerance (rtol 1e-6), both timed in this process; and the same call with the audit off
-    (its cost, the difference)."""
+    baseline at the same tolerance (rtol 1e-6) and at the same accuracy (its cheapest run at least as accurate as the
+    call, whose run is the dopri5 tol 1e-6 row of ``own``), all timed in this process; and the same call with the
+    audit off (its cost, the difference)."""
     import contextlib
     import io
 
@@ -180,9 +182,13 @@ def api_call(scipy_rows, repeat):
         without, _ = best_of(call, 5 * repeat)
     scipy_s = next(r["seconds"] for r in scipy_rows if r["rtol"] == 1e-6)
     meta = df.attrs["gshlab"]["runs"][0]
+    error = next(r["error"] for r in own if r["integrator"] == "dopri5" and r["tol"] == 1e-6)
+    match = min((r for r in scipy_rows if r["error"] <= error), key=lambda r: r["seconds"], default=None)
     return {"call": 'gshlab.triaxial(model="vw", tol=1e-6)', "seconds": with_audit, "seconds_no_audit": without,
-            "run_seconds": meta["seconds"], "audit_seconds": meta["audit_seconds"], "rows": len(df),
-            "scipy_rtol": 1e-6, "scipy_seconds": scipy_s, "ratio": scipy_s / with_audit}
+            "run_seconds": meta["seconds"], "audit_seconds": meta["audit_seconds"], "rows": len(df), "error": error,
+            "scipy_rtol": 1e-6, "scipy_seconds": scipy_s, "ratio": scipy_s / with_audit,
+            "scipy_matched_rtol": match and match["rtol"], "scipy_matched_seconds": match and match["seconds"],
+            "ratio_matched": match and match["seconds"] / with_audit}
 
 
 # ---------------------------------------------------------------------------------------------- CLI
@@ -284,11 +290,13 @@ def markdown(rep) -> str:
                      f"{m['gshlab_seconds'] * 1e3:.2f} ms (tol {m['gshlab_tol']:.0e}) | {m['ratio']:.0f}× | "
                      f"{m['engine_ratio']:.0f}× |")
     a = rep["against_scipy"]["api_call"]
-    lines += ["", "| the user-facing call | CPU ms | of which the run | the audit | without the audit | scipy baseline "
-              "(rtol 1e-6) | ratio |", "|---|---|---|---|---|---|---|",
+    matched = (f"{a['scipy_matched_seconds'] * 1e3:.1f} ms (rtol {a['scipy_matched_rtol']:.0e}): 1/{a['ratio_matched']:.0f}"
+               if a["ratio_matched"] else "none as accurate")
+    lines += ["", "| the user-facing call | CPU ms | of which the run | the audit | without the audit | error | "
+              "scipy at rtol 1e-6 | scipy as accurate |", "|---|---|---|---|---|---|---|---|",
               f"| `{a['call']}` ({a['rows']} rows, DataFrame) | {a['seconds'] * 1e3:.2f} | {a['run_seconds'] * 1e3:.2f} | "
-              f"{a['audit_seconds'] * 1e3:.2f} | {a['seconds_no_audit'] * 1e3:.2f} | {a['scipy_seconds'] * 1e3:.1f} ms | "
-              f"1/{a['ratio']:.0f} |"]
+              f"{a['audit_seconds'] * 1e3:.2f} | {a['seconds_no_audit'] * 1e3:.2f} | {a['error']:.1e} | "
+              f"{a['scipy_seconds'] * 1e3:.1f} ms: 1/{a['ratio']:.0f} | {matched} |"]
     lines += ["", "| command | min | median |", "|---|---|---|"]
     for c in rep["cli"]:
         lines.append(f"| `{c['command']}` | {c['min_s']:.2f} s | {c['median_s']:.2f} s |")

@@ -7,22 +7,26 @@ A run with the effect switched off went through the states y(t) = [ε, e, q] of 
 
 F are the engine's right-hand sides under each segment's own control (so the forcing in brackets includes how the
 mixed control answers the effect: in a stress-controlled test the strain rate changes, not the controlled stress),
-evaluated at the recorded states, and J = ∂F_on/∂y the linearised response that makes the difference decay (a
+evaluated at the recorded states, and J = ∂F_off/∂y the linearised response that makes the difference decay (a
 relaxing state, fading memory) or grow (dense sand sheared undrained). ``z`` is the state the effect owns and the
 run without it does not evolve (intergranular strain h, a dynamic granular temperature T_g): it is integrated along
 the path with the twin's own state rates at the twin's own strain rate (exponential Euler per component, so a stiff
-T_g is followed as it settles), and the forcing of a stretch is taken at z's mean over it. The relative contribution
-is then max_k |σ_on(y_k + δ_k ⊕ z_k) − σ_k| / max_k |σ_k| over the output rows, as the rerun would measure it.
+T_g is followed as it settles; that strain rate and z are made consistent by up to four fixed-point passes per
+piece), and the forcing of a piece is taken at z's mean over it. The relative contribution is then
+max_k |σ_on(y_k + δ_k ⊕ z_k) − σ_k| / max_k |σ_k| over the output rows, as the rerun would measure it.
 
 Cost: the recorded path is cut into **pieces**: whole output rows of one segment while the state changes by at most
 :data:`WINDOW` (relative to its largest size over the run), shorter where the effect's own state moves by more than
 :data:`EFFECT_PIECE` of its resolution scale (the first ~R of strain after a reversal for h, the settling of T_g).
-Each piece costs two right-hand sides (F_off and F_on at its middle, the state interpolated linearly between the
-rows) and one more for J's action on δ (a directional difference of F_on along δ, which corrects a stored J in that
-direction: a rank-one, "good Broyden" update). The full J (forward differences in the components that feed back)
-is computed again only when the state moved by :data:`JACOBIAN_AGE`, the strain rate turned or the segment changed.
-δ is advanced over a piece by the trapezoidal rule in sub-steps with |h λ| ≤ 1/2 (λ bounded by the scaled ∞-norm
-of J), implicit Euler where even 64 sub-steps cannot resolve a stiff mode (which has then decayed anyway).
+Each piece costs one right-hand side of the run (F_off at its middle, the state interpolated linearly between the
+rows) and one per effect (F_on there; up to four for an effect with its own state), shared by all the effects
+audited at once. J is computed by forward differences only along the directions the perturbations can take: the
+span of the run's own states and of the twins' starts (:func:`_run_basis`: three directions for a triaxial path of
+an isotropic model instead of seven), widened by any forcing or δ that leaves it; again only when the state moved
+by :data:`JACOBIAN_AGE`, the strain rate turned by more than :data:`TURN` or the segment changed. δ is advanced over
+a piece by the trapezoidal rule in sub-steps with |h λ| ≤ 1/2 (λ bounded by the scaled ∞-norm of J), implicit
+Euler where even 64 sub-steps cannot resolve a stiff mode (which has then decayed anyway). The run's own rhs count
+is the yardstick: the audit's (``audit_rhs_evals``) is below it on every lab scene's standard test.
 
 Where the linearisation cannot hold: near a flow surface (the mixed control's |b|_m → 1, gshlab.engine.control)
 an infinitesimal change of state changes the strain rate without bound, so a first-order perturbation says

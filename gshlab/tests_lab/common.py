@@ -323,6 +323,8 @@ class LabRun:
         frames = self._frames()
         if not frames:
             return pd.DataFrame()
+        if len(frames) == 1:  # nothing to leave out or join (the metadata reads only its column names)
+            return frames[0]
         shared = [c for c in frames[0].columns if all(c in f.columns for f in frames[1:])]
         return pd.concat([f[shared] for f in frames], ignore_index=True, sort=False)
 
