@@ -108,3 +108,17 @@ def test_an_effect_switched_off_by_the_user_is_reported_not_warned(cli, tmp_path
 def test_no_effect_is_reported_without_a_warning_threshold(cli):
     code, out, err = cli("scenes")
     assert code == 0 and "not warned" not in out and "accepted contributions" in out
+
+
+def test_bench_writes_the_audit_table_without_nan(cli, tmp_path):
+    code, out, err = cli("bench", "--quick", "--scene", "triaxial", "--integrator", "dopri5", "--csv",
+                         tmp_path / "b.csv", "--audit-csv", tmp_path / "a.csv")
+    assert code == 0, err
+    assert "estimates within a factor 3 of the rerun" in err
+    text = (tmp_path / "a.csv").read_text()
+    assert "nan" not in text.lower() and "inf" not in text.lower().replace("info", "")
+    import pandas as pd
+
+    df = pd.read_csv(tmp_path / "a.csv")
+    assert {"estimate", "rerun", "within_bounds", "audit_seconds", "seconds_all"} <= set(df.columns)
+    assert df.loc[df.effect == "viscosity", "rerun"].isna().all()  # never fed back: no rerun, an empty cell

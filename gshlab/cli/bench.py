@@ -47,8 +47,8 @@ def bench(quick, csv_path, plot_path, scenes, integrators, repeat, audit_path):
         save(work_precision_figure(df), outputs.target("plot"))
     log("the audit against the rerun, per lab scene and model (gshlab.studies.audit_check):")
     audits = audit_table(log=log)
-    if audit_path:
-        write_csv(audits, outputs.target("audit-csv"))
+    if audit_path:  # no rerun (viscosity, a refused rerun): empty cells, never NaN
+        write_csv(audits.astype(object).where(audits.notna(), ""), outputs.target("audit-csv"))
     log(summary(audits))
     log(f"gshlab bench: {len(df)} runs in {time.perf_counter() - t0:.1f} s")
     if not csv_path:
