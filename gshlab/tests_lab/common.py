@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..materials import common_material, default_material, get_material
 from ..models.base import Model
 from ..models.registry import model_class
+from .options import spelled
 
 DEFAULT_P0 = 100.0  # kPa
 DEFAULT_E0 = 0.7  # a material without a default void ratio
@@ -476,7 +477,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     import time
 
     from ..engine.audit import RHS, relative_contributions
-    from ..scenes import allowance, rerun_hint
+    from ..scenes import allowance
 
     tic, loading = time.perf_counter(), res.stats.compile_seconds
     model = res.model
@@ -517,6 +518,38 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
                 f"the {limit:.2g} accepted here; "
                 f"{rerun_hint(eff, values.get('_source', 'api'), scene, model.label, values)}")
             print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
+
+
+def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model: str = "",
+               options: dict | None = None) -> str:
+    """How to include a left-out effect, spelled for where the run came from: ``source`` "cli" (command-line
+    options), "api" (keyword arguments) or "toml" (a run file's keys); in a ``gshlab run`` scene the run file's key
+    comes first. ``model``: the model as written (vw: ``vw+igs`` also works); ``options``: the run's option values
+    (the effects already asked for are kept; viscosity names the rate options the test has)."""
+    options = options or {}
+    run_file = scene in ("run", "run-coaxial")
+    if effect == "viscosity":
+        if run_file:
+            how = "longer segment durations"
+        else:
+            how = "a smaller " + (" or ".join(spelled(k, source) for k in ("rate", "stress_rate") if k in options)
+                                  or "loading rate")
+        return f"load more slowly ({how}): the viscous stress is not fed back in this version"
+    if effect == "igs":
+        spec = f"{model}+igs" if model and "+" not in model else ""
+        keys = {"cli": "--igs" + (f" (or --model {spec})" if spec else ""),
+                "api": "igs=True" + (f' (or model="{spec}")' if spec else ""),
+                "toml": "igs = true"}
+    else:
+        given = options.get("effects")
+        items = [given] if isinstance(given, str) else list(given or ["auto"])
+        chosen = ",".join(dict.fromkeys([*(x.strip() for i in items for x in str(i).split(",") if x.strip()),
+                                         effect]))
+        keys = {"cli": f"--effects {chosen}", "api": f'effects="{chosen}"', "toml": f'effects = "{chosen}"'}
+    if run_file:
+        also = {"cli": "rerun with ", "api": "pass "}.get(source)
+        return f"set {keys['toml']} in the run file" + (f" (or {also}{keys[source].split(' (')[0]})" if also else "")
+    return {"cli": "rerun with ", "api": "pass "}.get(source, "set ") + keys.get(source, keys["cli"])
 
 
 def _direct_contribution(res, n: int, stress_of_rates) -> float:
