@@ -429,17 +429,6 @@ def margins(mid, par, flags, e, q, out):
         out[3] = min(KJ_E_MAX - es, 1.0 + es) / KJ_E_MAX
 
 
-@kernel
-def viscous_stress(par, D, out):
-    """(η + η_g) D⁰ + (ζ + ζ_g)(tr D) I, compression positive (engine D), η_g = γc², ζ_g = εη_g (§G5). Audit only."""
-    eta_g = par[GSH_PAR.gamma] * par[GSH_PAR.c] * par[GSH_PAR.c]
-    tr = D[0] + D[1] + D[2]
-    for i in range(6):
-        out[i] = (par[GSH_PAR.eta] + eta_g) * D[i]
-    for i in range(3):
-        out[i] += -(par[GSH_PAR.eta] + eta_g) * tr / 3.0 + (par[GSH_PAR.zeta] + par[GSH_PAR.epsilon] * eta_g) * tr
-
-
 # ---------------------------------------------------------------------------------------------- Python level
 def energy(u, A: float, B: float) -> float:
     """w(u) (GSH convention u, A and B in kPa) [§G1]."""
@@ -871,7 +860,8 @@ class GSH(Model):
         return tuple(range(7 if "tg_dynamic" in self.effects_on else 6))
 
     def viscous_stresses(self, D) -> np.ndarray:
-        """:meth:`viscous_stress` for rows of strain rates D (n, 6): (η + η_g) dev D + (ζ + ζ_g)(tr D) I."""
+        """:meth:`viscous_stress` for rows of strain rates D (n, 6): (η + η_g) dev D + (ζ + ζ_g)(tr D) I,
+        η_g = γc², ζ_g = εη_g (§G5)."""
         D = np.atleast_2d(np.asarray(D, dtype=float))
         par = self.params
         eta_g = par["gamma"] * par["c"] ** 2
@@ -883,6 +873,4 @@ class GSH(Model):
     def viscous_stress(self, D) -> np.ndarray:
         """The viscous stress (kPa, compression positive) at the engine strain rate D: the size of the effect
         ``viscosity``, which is not fed back (see the module docstring)."""
-        out = np.empty(6)
-        viscous_stress(self.param_array, np.ascontiguousarray(D, dtype=float), out)
-        return out
+        return self.viscous_stresses(D)[0]
