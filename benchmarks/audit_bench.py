@@ -106,8 +106,7 @@ def bench_rows(scenes=None):
                 if effect == "viscosity":
                     rows.append(_row(f"bench {scene.name}", bm.label, effect, off, None, scene.name))
                     continue
-                on_effects = sorted(type(model).with_effects(set(model.effects_on), [effect])
-                                    - {e.name for e in model.effects if e.replaces == effect})
+                on_effects = sorted(model.effects_with(effect))
                 twin = build_model(model.name, bm.material, dict(bm.params), on_effects)
                 on = simulate(twin, path, start)
                 rows.append(_row(f"bench {scene.name}", bm.label, effect, off, on, scene.name))
@@ -147,7 +146,8 @@ def print_table(rows, out=sys.stdout):
           + (": " + ", ".join(f"{r['case']} ({r['audit_s'] * 1e3:.2f} > {r['run_s'] * 1e3:.2f} ms)" for r in dearer)
              if dearer else "")
           + f"; more right-hand sides than the run in {len(more_rhs)}; in all: audit "
-            f"{sum(r['audit_s'] for r in runs) * 1e3:.1f} ms against the runs' {sum(r['run_s'] for r in runs) * 1e3:.1f} ms",
+            f"{sum(r['audit_s'] for r in runs) * 1e3:.1f} ms against the runs' "
+            f"{sum(r['run_s'] for r in runs) * 1e3:.1f} ms",
           file=out)
 
 

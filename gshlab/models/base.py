@@ -320,14 +320,18 @@ class Model:
         (gshlab.engine.audit); a model names exact zeros, closed forms and the state an effect owns."""
         return AuditPlan(twin=self.audit_twin(effect))
 
+    def effects_with(self, effect: str) -> set[str]:
+        """The effects switched on here with ``effect`` switched on too, and an effect that stands in for it off
+        (tg_dynamic for tg_stationary): the twin's effects, the rerun's."""
+        on = self.with_effects(set(self.effects_on), [effect])
+        return on - {e.name for e in self.effects if e.replaces == effect}
+
     def audit_twin(self, effect: str) -> "Model":
         """This model with ``effect`` switched on too (an effect that stands in for it switched off), the same
         parameters and state layout; made once per model and effect."""
         twins = self.__dict__.setdefault("_twins", {})
         if effect not in twins:
-            on = self.with_effects(set(self.effects_on), [effect])
-            on -= {e.name for e in self.effects if e.replaces == effect}
-            twin = type(self)(self.params, effects=sorted(on))
+            twin = type(self)(self.params, effects=sorted(self.effects_with(effect)))
             twin.label = self.label
             twins[effect] = twin
         return twins[effect]

@@ -49,13 +49,12 @@ def within_bounds(estimate: float, rerun: float | None) -> bool | None:
 
 def rerun_options(model, effects, effect) -> dict:
     """The options that switch ``effect`` on as a user would: ``igs=True``; else ``effects`` with it added
-    (``auto,NAME``; an explicit list gets NAME and loses what NAME stands in for)."""
+    (``auto,NAME``; an explicit list: the model's effects with NAME on, :meth:`Model.effects_with`)."""
     if effect == "igs":
         return {"igs": True}
     if not effects or effects == "auto":
         return {"effects": f"auto,{effect}"}
-    on = type(model).with_effects(set(effects.split(",")), [effect])
-    return {"effects": ",".join(sorted(on - {e.name for e in model.effects if e.replaces == effect}))}
+    return {"effects": ",".join(sorted(model.effects_with(effect)))}
 
 
 def quiet_run(test: str, options: dict):
@@ -66,12 +65,19 @@ def quiet_run(test: str, options: dict):
         return TESTS[test].lab_run(dict(options), "api").results[0]
 
 
-def effect_rows(label: str, test: str, options: dict) -> list[dict]:
-    """One row per effect the run of ``test`` with ``options`` left out: estimate, rerun, ratio, within bounds, and
-    the run's seconds and audit seconds."""
+def _run_fields(label: str, off) -> dict:
+    """The columns of a row that belong to the run (not to one effect): its cost and effects."""
+    return {"scene": label, "model": off.model.label, "seconds_auto": off.stats.seconds,
+            "audit_seconds": off.stats.audit_seconds, "rhs_auto": off.stats.rhs_evals,
+            "audit_rhs": off.stats.audit_rhs_evals, "effects_auto": ",".join(sorted(off.model.effects_on))}
+
+
+def effect_rows(label: str, test: str, options: dict, off=None) -> list[dict]:
+    """One row per effect the run of ``test`` with ``options`` (``off``, made here unless given) left out:
+    estimate, rerun, ratio, within bounds, and the run's seconds and audit seconds."""
     from ..errors import InputError
 
-    off = quiet_run(test, options)
+    off = quiet_run(test, options) if off is None else off
     rows = []
     for effect, est in off.dropped.items():
         rerun = None
@@ -81,10 +87,8 @@ def effect_rows(label: str, test: str, options: dict) -> list[dict]:
             except InputError:  # the test refuses the model with it (GSH with ext_alpha1 has no limit surface
                 on = None       # for DSS's default K0): no rerun to compare with
             rerun = None if on is None else path_change(off, on)
-        rows.append({"scene": label, "model": off.model.label, "effect": effect, "estimate": est, "rerun": rerun,
-                     "ratio": est / rerun if rerun else None, "within_bounds": within_bounds(est, rerun),
-                     "seconds_auto": off.stats.seconds, "audit_seconds": off.stats.audit_seconds,
-                     "rhs_auto": off.stats.rhs_evals, "audit_rhs": off.stats.audit_rhs_evals, "effects_auto": ",".join(sorted(off.model.effects_on))})
+        rows.append(dict(_run_fields(label, off), effect=effect, estimate=est, rerun=rerun,
+                         ratio=est / rerun if rerun else None, within_bounds=within_bounds(est, rerun)))
     return rows
 
 
@@ -103,17 +107,12 @@ def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "
             opts = dict(kw, model=model)
             if model in MATERIALS[material].params:
                 opts["material"] = material
-            mine = effect_rows(scene, test, opts)
+            off = quiet_run(test, opts)
+            mine = effect_rows(scene, test, opts, off) or [dict(_run_fields(scene, off), effect="", estimate=None,
+                                                                rerun=None, ratio=None, within_bounds=None)]
             full = quiet_run(test, dict(opts, effects="all"))
             cost = {"seconds_all": full.stats.seconds, "rhs_all": full.stats.rhs_evals,
                     "effects_all": ",".join(sorted(full.model.effects_on))}
-            if not mine:
-                auto = quiet_run(test, opts)
-                mine = [{"scene": scene, "model": auto.model.label, "effect": "", "estimate": None, "rerun": None,
-                         "ratio": None, "within_bounds": None, "seconds_auto": auto.stats.seconds,
-                         "audit_seconds": auto.stats.audit_seconds, "rhs_auto": auto.stats.rhs_evals,
-                         "audit_rhs": auto.stats.audit_rhs_evals,
-                         "effects_auto": ",".join(sorted(auto.model.effects_on))}]
             for r in mine:
                 r.update(cost)
             rows.extend(mine)
