@@ -91,13 +91,19 @@ def stops(meta: dict) -> str:
     return "; ".join(f"{x['model']} stopped at {x['reason']} (row {x['step']})" for x in every)
 
 
+def compared(cmd: str, figure: str, out: Path, tmp: Path) -> tuple[dict, "pd.DataFrame"]:
+    """Run ``gshlab compare ...`` drawing ``figure`` into ``out``; its run metadata and metrics table."""
+    import pandas as pd
+
+    stem = Path(figure).stem
+    gshlab(f"{cmd} --plot {{out}}/{figure} --json {tmp}/{stem}.json --metrics {tmp}/{stem}.csv", out)
+    return json.loads((tmp / f"{stem}.json").read_text()), pd.read_csv(tmp / f"{stem}.csv")
+
+
 # ---------------------------------------------------------------------------------------------- the figures
 def triaxial(out: Path, tmp: Path) -> dict:
     cmd = f"compare triaxial --model gsh,vw,kolymbas --material {SAND} --points 150"
-    gshlab(f"{cmd} --plot {{out}}/triaxial_gsh_vw.png --json {tmp}/t.json --metrics {tmp}/t.csv", out)
-    import pandas as pd
-
-    meta, m = json.loads((tmp / "t.json").read_text()), pd.read_csv(tmp / "t.csv")
+    meta, m = compared(cmd, "triaxial_gsh_vw.png", out, tmp)
     st = start(meta)
     models = ("gsh", "vw", "kolymbas")
     n = {f"phi_peak {k}": f"{metric(m, 'phi_peak_deg', k):.1f}°" for k in models}
@@ -120,10 +126,7 @@ def triaxial(out: Path, tmp: Path) -> dict:
 
 def undrained(out: Path, tmp: Path) -> dict:
     cmd = f"compare triaxial --undrained --model gsh,vw --material {SAND} --p0 200 --axial-strain 0.05 --points 150"
-    gshlab(f"{cmd} --plot {{out}}/undrained_gsh_vw.png --json {tmp}/u.json --metrics {tmp}/u.csv", out)
-    import pandas as pd
-
-    meta, m = json.loads((tmp / "u.json").read_text()), pd.read_csv(tmp / "u.csv")
+    meta, m = compared(cmd, "undrained_gsh_vw.png", out, tmp)
     st = start(meta)
     n = {"e0": f"{st['e0']:g}", "p0": f"{st['p0']:g} kPa", "stops": stops(meta)}
     pt = []
@@ -171,10 +174,7 @@ def limit_surfaces(out: Path, tmp: Path) -> dict:
 
 def small_cycles(out: Path, tmp: Path) -> dict:
     cmd = f"compare cyclic --model vw,vw+igs,gsh --material {SAND} --amplitude 1e-4 --cycles 20"
-    gshlab(f"{cmd} --plot {{out}}/small_cycles.png --json {tmp}/c.json --metrics {tmp}/c.csv", out)
-    import pandas as pd
-
-    meta, m = json.loads((tmp / "c.json").read_text()), pd.read_csv(tmp / "c.csv")
+    meta, m = compared(cmd, "small_cycles.png", out, tmp)
     st = start(meta)
     n = {"p0": f"{st['p0']:g} kPa", "e0": f"{st['e0']:g}", "stops": stops(meta)}
     for k in ("vw", "vw+igs", "gsh"):
