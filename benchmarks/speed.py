@@ -290,11 +290,12 @@ def markdown(rep) -> str:
                      f"{m['gshlab_seconds'] * 1e3:.2f} ms (tol {m['gshlab_tol']:.0e}) | {m['ratio']:.0f}× | "
                      f"{m['engine_ratio']:.0f}× |")
     a = rep["against_scipy"]["api_call"]
-    matched = (f"{a['scipy_matched_seconds'] * 1e3:.1f} ms (rtol {a['scipy_matched_rtol']:.0e}): 1/{a['ratio_matched']:.0f}"
-               if a["ratio_matched"] else "none as accurate")
+    matched = (f"{a['scipy_matched_seconds'] * 1e3:.1f} ms (rtol {a['scipy_matched_rtol']:.0e}): "
+               f"1/{a['ratio_matched']:.0f}" if a["ratio_matched"] else "none as accurate")
     lines += ["", "| the user-facing call | CPU ms | of which the run | the audit | without the audit | error | "
               "scipy at rtol 1e-6 | scipy as accurate |", "|---|---|---|---|---|---|---|---|",
-              f"| `{a['call']}` ({a['rows']} rows, DataFrame) | {a['seconds'] * 1e3:.2f} | {a['run_seconds'] * 1e3:.2f} | "
+              f"| `{a['call']}` ({a['rows']} rows, DataFrame) | {a['seconds'] * 1e3:.2f} | "
+              f"{a['run_seconds'] * 1e3:.2f} | "
               f"{a['audit_seconds'] * 1e3:.2f} | {a['seconds_no_audit'] * 1e3:.2f} | {a['error']:.1e} | "
               f"{a['scipy_seconds'] * 1e3:.1f} ms: 1/{a['ratio']:.0f} | {matched} |"]
     lines += ["", "| command | min | median |", "|---|---|---|"]

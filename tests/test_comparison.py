@@ -11,7 +11,6 @@ import pandas as pd
 import pytest
 
 import gshlab
-from gshlab.tests_lab import metrics
 from gshlab.tests_lab.metrics import phase_transformation, phi_from_eta, triaxial_numbers
 
 

@@ -164,7 +164,8 @@ def _calibrate_params() -> list:
     o = click.Option
     return [
         o(["--data"], multiple=True, required=True, metavar="FILE.csv",
-          help="measured curve (CSV with gshlab's columns, docs/outputs.md; a lab's own columns and units: --campaign); repeatable"),
+          help="measured curve (CSV with gshlab's columns, docs/outputs.md; a lab's own columns and units: "
+               "--campaign); repeatable"),
         o(["--fit"], required=True, metavar="NAME,NAME",
           help="the parameters to fit (start values: the material's, or --param)"),
         o(["--bounds"], multiple=True, metavar="NAME=LOW:HIGH",

@@ -123,8 +123,9 @@ def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zb
                           z0):
     """Integrate the effect's state q[zidx] over at most T at the fixed strain rate D with the twin's state rates:
     exponential Euler per component (the diagonal of ∂ż/∂z by a difference at the start, then from the secant of
-    the last sub-step), sub-steps that move a component by at most EFFECT_STEP of its scale (:func:`_resolution`), stopping once one moved by EFFECT_PIECE of it (not before
-    tmin). Returns the time advanced; zbar gets the mean of the state over it."""
+    the last sub-step), sub-steps that move a component by at most EFFECT_STEP of its scale (:func:`_resolution`),
+    stopping once one moved by EFFECT_PIECE of it (not before tmin). Returns the time advanced; zbar gets the mean
+    of the state over it."""
     nz = zidx.size
     nD = 0.0
     for i in range(6):

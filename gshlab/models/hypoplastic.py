@@ -55,7 +55,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..jit import kernel
-from ..tensor import I6, SQRT2, SQRT3, SQRT6, deviatoric_state, k_dot, k_spin_term
+from ..tensor import SQRT2, SQRT3, SQRT6, deviatoric_state, k_dot, k_spin_term
 from .base import STRESS, AuditPlan, Effect, Kernels, Model, Param, Variable, limit_state, offsets
 from .base import stress_from_state as stress  # the state begins with the stress
 from ..errors import InputError

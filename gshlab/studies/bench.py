@@ -30,7 +30,6 @@ from the registry: one that is not there is skipped, so new models plug in by ad
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -170,7 +169,8 @@ SCENES: tuple[BenchScene, ...] = (
           (BenchModel("vw+igs", "vw", igs=True), _KOL, _GSH), _cyclic_path, _iso_start),
     BenchScene("stiff", "relaxation reference (τ = 2 ms, E/E_inf = 100, n = 0.5): load 0.2 %, relax 20 s, unload; 60 s",
           (BenchModel("relaxation", "relaxation", params=STIFF_RELAXATION),), _stiff_path, _iso_start, stiff=True),
-    BenchScene("stiff-gsh", "GSH with dynamic granular temperature (h = 2e-6 kPa s): drained triaxial compression to 2 %",
+    BenchScene("stiff-gsh",
+               "GSH with dynamic granular temperature (h = 2e-6 kPa s): drained triaxial compression to 2 %",
           (BenchModel("gsh tg_dynamic", "gsh", material="karlsruhe-gshfit", params=STIFF_GSH, effects=_tg_dynamic,
                       needs_effect="tg_dynamic"),),
           _gsh_dynamic_path, _iso_start, stiff=True),

@@ -76,7 +76,8 @@ def worker_environment() -> dict:
             numba_version = "-"
         _ENV_CACHE.update({
             "gshlab": __version__, "kernels": jit.kernel_source_hash(), "backend": jit.backend(),
-            "numba": numba_version, "numpy": np.__version__, "python": platform.python_version(), "machine": platform.machine(),
+            "numba": numba_version, "numpy": np.__version__, "python": platform.python_version(),
+            "machine": platform.machine(),
             "host": socket.gethostname(), "pid": os.getpid(),
         })
     return dict(_ENV_CACHE)

@@ -88,8 +88,8 @@ def model_specs(model, igs: bool = False) -> list[ModelSpec]:
         specs.append(ModelSpec(n, base, tuple(extra)))
     if igs:
         if not any(s.has_effect("igs") for s in specs):
-            raise InputError(f"--igs switches on intergranular strain, which none of {', '.join(s.label for s in specs)}"
-                             f" has (vw does)")
+            names = ", ".join(s.label for s in specs)
+            raise InputError(f"--igs switches on intergranular strain, which none of {names} has (vw does)")
         specs = [ModelSpec(s.label, s.name, s.extra + ("igs",)) if s.has_effect("igs") and "igs" not in s.extra
                  else s for s in specs]
     return specs
