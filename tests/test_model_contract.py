@@ -179,6 +179,39 @@ def test_initial_state_carries_the_start_stress_inside_every_limit(name, effects
     assert run_cases(check, starts(model)) == CASES
 
 
+def _twins_starting_as_the_run(model) -> list:
+    plans = [(eff, model.audit_plan(eff, spin)) for eff in model.effect_names() if eff not in model.effects_on
+             for spin in (False, True)]
+    return [(eff, p.twin) for eff, p in plans if p is not None and p.start_as_run]
+
+
+@pytest.mark.parametrize("name, effects", [c for c in CONFIGURATIONS if _twins_starting_as_the_run(
+    build_model(c.values[0], effects=c.values[1]))])
+def test_an_audit_twin_said_to_start_as_the_run_does_start_from_the_run_s_start_state(name, effects):
+    """AuditPlan.start_as_run spares the audit the twin's initial_state: it must give the run's own start state."""
+    model = build_model(name, effects=effects)
+    twins = _twins_starting_as_the_run(model)
+
+    def check(start):
+        sig, e, q = start
+        for eff, twin in twins:
+            assert np.array_equal(twin.initial_state(sig, e), q), eff
+
+    assert run_cases(check, starts(model)) == CASES
+
+
+def test_audit_twins_are_shared_only_by_models_with_the_same_kind_label_parameters_and_effects():
+    a, b = build_model("vw"), build_model("vw")
+    assert a is not b and a.audit_twin("igs") is b.audit_twin("igs")
+    assert "igs" in a.audit_twin("igs").effects_on and a.audit_twin("igs").label == a.label
+    other = build_model("vw", params={"hs": 2e6})
+    assert other.audit_twin("igs") is not a.audit_twin("igs")
+    assert other.audit_twin("igs").params["hs"] == 2e6
+    relabelled = build_model("vw")
+    relabelled.label = "vw-b"
+    assert relabelled.audit_twin("igs").label == "vw-b"
+
+
 @pytest.mark.parametrize("name, effects", CONFIGURATIONS)
 def test_tangent_of_the_rate_form_matches_finite_differences_and_the_form_is_constant_on_its_piece(name, effects):
     """∂σ̇/∂D = H + Λ⊗n against central differences of σ̇ in D (step 1e-6 |D|, all points on D's piece), and

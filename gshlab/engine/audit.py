@@ -560,12 +560,15 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None) 
     model = res.model
     twins, starts = [], []
     for eff, plan in plans.items():
-        try:
-            q0 = plan.twin.initial_state(np.asarray(res.start.sigma, float), res.start.e0, **res.start.options)
-        except InputError:
-            continue
+        if plan.start_as_run:
+            starts.append(res.y[0])
+        else:
+            try:
+                q0 = plan.twin.initial_state(np.asarray(res.start.sigma, float), res.start.e0, **res.start.options)
+            except InputError:
+                continue
+            starts.append(np.concatenate([res.y[0, :7], q0]))
         twins.append((eff, plan))
-        starts.append(np.concatenate([res.y[0, :7], q0]))
     if not twins:
         return {}
     ne = len(twins)

@@ -328,13 +328,22 @@ class Model:
 
     def audit_twin(self, effect: str) -> "Model":
         """This model with ``effect`` switched on too (an effect that stands in for it switched off), the same
-        parameters and state layout; made once per model and effect."""
-        twins = self.__dict__.setdefault("_twins", {})
-        if effect not in twins:
-            twin = type(self)(self.params, effects=sorted(self.effects_with(effect)))
+        parameters and state layout; made once per kind of model, label, parameters and effects in a process (a
+        lab run builds its models afresh: its twins are those of the previous run with the same model)."""
+        mine = self.__dict__.setdefault("_twins", {})
+        if (self.label, effect) in mine:
+            return mine[self.label, effect]
+        effects = frozenset(self.effects_with(effect))
+        key = (type(self), self.label, tuple(self.params.items()), effects)
+        twin = _TWINS.pop(key, None)
+        if twin is None:
+            twin = type(self)(self.params, effects=sorted(effects))
             twin.label = self.label
-            twins[effect] = twin
-        return twins[effect]
+        _TWINS[key] = twin  # the most recently used last
+        while len(_TWINS) > _TWINS_KEPT:
+            del _TWINS[next(iter(_TWINS))]
+        mine[self.label, effect] = twin
+        return twin
 
     def audit_feedback(self) -> tuple[int, ...]:
         """Indices into q of the state the rate form reads with the switched-on effects: the components whose
@@ -401,13 +410,21 @@ class AuditPlan:
     largest size against the largest stress); else ``twin``, the model with the effect on, whose difference is
     propagated along the recorded run, with ``state``, the indices into q of the state the effect owns (the run
     without it does not evolve them), and ``resolution``, (a, b) per index: that state matters on the scale
-    a + b |D|."""
+    a + b |D|; ``start_as_run`` below."""
 
     exact: float | None = None
     direct: Callable | None = None
     twin: "Model | None" = None
     state: tuple = ()
     resolution: tuple = ()
+    #: the twin starts from the run's own start state (the effect changes nothing the start state is computed from;
+    #: tests/test_model_contract.py holds it): the audit does not compute it again
+    start_as_run: bool = False
+
+
+#: audit twins by (kind of model, label, parameters, effects), the least recently used dropped beyond _TWINS_KEPT
+_TWINS: dict = {}
+_TWINS_KEPT = 32
 
 
 def limit_state(lode_deg: float, p: float, ratio: float, flow: np.ndarray, normal: np.ndarray) -> dict:

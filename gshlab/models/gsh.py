@@ -852,7 +852,8 @@ class GSH(Model):
         if effect == "ext_alpha1" and par["alpha1"] == 0.0:
             return AuditPlan(exact=0.0)
         if effect == "tg_dynamic":
-            return AuditPlan(twin=self.audit_twin(effect), state=(_TG,), resolution=((0.0, par["c"]),))
+            return AuditPlan(twin=self.audit_twin(effect), state=(_TG,), resolution=((0.0, par["c"]),),
+                             start_as_run=True)
         return super().audit_plan(effect, spin)
 
     def audit_feedback(self):

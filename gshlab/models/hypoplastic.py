@@ -403,7 +403,7 @@ class _Hypoplastic(Model):
         if effect == "igs":
             h = self.slices()["intergranular_strain"]
             return AuditPlan(twin=self.audit_twin(effect), state=tuple(range(h.start, h.stop)),
-                             resolution=((0.5 * self.params["R"], 0.0),) * 6)
+                             resolution=((0.5 * self.params["R"], 0.0),) * 6, start_as_run=True)
         return super().audit_plan(effect, spin)
 
     def audit_feedback(self):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -487,8 +488,8 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
         n -= 1  # the row at a limit is where the strain rate may diverge: no effect estimate is meaningful there
     if not off or n < 2:
         return
-    reached = np.unique(np.maximum(res.segment[:n], 0))
-    spin = bool(np.any(res.controls[3][reached] != 0.0))
+    reached = max(int(res.segment[n - 1]), 0) + 1  # segments are run in order: the first ones
+    spin = bool(np.any(res.controls[3][:reached]))
     dropped, twins = {}, {}
     for eff in off:
         plan = model.audit_plan(eff, spin)
@@ -554,11 +555,10 @@ def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model
 
 def _direct_contribution(res, n: int, stress_of_rates) -> float:
     """max_k |σ_effect(D_k)| / max_k |σ_k| for a stress the effect adds without being fed back, D_k the mean strain
-    rate of the row interval that ends at row k (the first interval's for the start row)."""
+    rate of the row interval that ends at row k (the start row takes the first interval's: the same maximum)."""
     dt = np.diff(res.t[:n])
-    rates = np.diff(res.strain[:n], axis=0) / np.where(dt > 0.0, dt, np.inf)[:, None]
-    rates = np.vstack([rates[:1], rates])
-    extra = stress_of_rates(rates)
+    dt[dt <= 0.0] = np.inf
+    extra = stress_of_rates(np.diff(res.strain[:n], axis=0) / dt[:, None])
     sig = res.stress[:n]
-    top = float(np.sqrt((sig * sig).sum(axis=1)).max())
-    return float(np.sqrt((extra * extra).sum(axis=1)).max()) / top if top > 0.0 else 0.0
+    top = math.sqrt(float((sig * sig).sum(axis=1).max()))
+    return math.sqrt(float((extra * extra).sum(axis=1).max())) / top if top > 0.0 else 0.0
