@@ -38,7 +38,7 @@ _PACKAGE = Path(__file__).resolve().parent
 #: the parts of the package that hold kernels (the CLI, the lab layer and the plots can change without a recompile)
 _KERNEL_SOURCES = ("jit.py", "tensor.py", "models", "engine")
 #: a cold compile of the kernels one lab test needs (vw triaxial, 2-core machine): what the notice announces
-COMPILE_SECONDS = 40
+COMPILE_SECONDS = 60
 
 
 def kernel_files(root: Path | None = None) -> list[Path]:
@@ -170,6 +170,7 @@ def _listen_for_compiles(event_module) -> None:
 
 
 _KERNELS = weakref.WeakSet()  # the dispatchers made by kernel(): only their compiles are announced
+_LOADED = weakref.WeakSet()  # the kernels is_compiled found with machine code
 
 
 def _ours(event) -> bool:
@@ -253,19 +254,28 @@ if ENABLED:
         ENABLED = False
 
 
-def kernel(fn):
-    """Compile ``fn`` with numba (cached on disk) when available, else return it unchanged."""
+def kernel(fn=None, *, inline: bool = False):
+    """Compile ``fn`` with numba (cached on disk) when available, else return it unchanged. ``inline``: numba
+    copies the function into each kernel that calls it (``@kernel(inline=True)``)."""
+    if fn is None:
+        return lambda f: kernel(f, inline=inline)
     if _njit is None:
         return fn
-    disp = _njit(nogil=True, error_model="numpy")(fn)
+    disp = _njit(nogil=True, error_model="numpy", inline="always" if inline else "never")(fn)
     disp._cache = _Cache(fn)  # what cache=True does, with the cache above
     _KERNELS.add(disp)
     return disp
 
 
 def is_compiled(fn) -> bool:
-    """Whether ``fn`` (a kernel) has machine code in this process (always true on the Python path)."""
-    return _njit is None or bool(fn.signatures)
+    """Whether ``fn`` (a kernel) has machine code in this process (always true on the Python path). Remembered once
+    true (a dispatcher keeps its machine code; asking numba costs tens of µs, every run asks)."""
+    if _njit is None or fn in _LOADED:
+        return True
+    if fn.signatures:
+        _LOADED.add(fn)
+        return True
+    return False
 
 
 def compile_for(fn, args) -> None:

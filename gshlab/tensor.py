@@ -51,7 +51,7 @@ def axisym(axial, radial) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------- kernels
 # Small helpers used inside compiled kernels. They take and return plain float64 arrays.
 
-@kernel
+@kernel(inline=True)
 def k_dot(a, b):
     s = 0.0
     for i in range(6):
@@ -59,7 +59,7 @@ def k_dot(a, b):
     return s
 
 
-@kernel
+@kernel(inline=True)
 def k_ip_m(a, b, m):
     """⟨a, b⟩_m = dev a : dev b + m tr a tr b (Mandel 6-vectors): the inner product of the metric norms |D|_m of
     the rate forms (m = 1/3 gives the Euclidean a·b; GSH's |D|_ε has m = ε)."""
@@ -71,7 +71,7 @@ def k_ip_m(a, b, m):
     return s - ta * tb / 3.0 + m * ta * tb
 
 
-@kernel
+@kernel(inline=True)
 def k_metric_norm(D, m):
     """|D|_m = sqrt(⟨D, D⟩_m) = sqrt(dev D : dev D + m (tr D)²) (floored at 0 against round-off)."""
     return math.sqrt(max(k_ip_m(D, D, m), 0.0))
@@ -82,7 +82,7 @@ def metric_norm(D, m: float) -> float:
     return float(k_metric_norm(np.asarray(D, dtype=float), float(m)))
 
 
-@kernel
+@kernel(inline=True)
 def k_metric_grad(D, m, n):
     """n = ∂|D|_m/∂D = (dev D + m (tr D) I)/|D|_m, and 0 at D = 0 (the kink of the norm)."""
     tr = D[0] + D[1] + D[2]
@@ -99,7 +99,7 @@ def k_metric_grad(D, m, n):
             n[i] /= s
 
 
-@kernel
+@kernel(inline=True)
 def k_spin_term(sig, w, out):
     """out = W·sig − sig·W for a skew spin W given by (w23, w13, w12) (W_ij = w_ij for i<j, −w_ij for i>j).
 

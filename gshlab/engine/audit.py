@@ -67,7 +67,7 @@ FD_STEP = 1.4901161193847656e-08  # √(machine epsilon)
 RHS, JACOBIANS, PIECES, FROZEN = 0, 1, 2, 3
 
 
-@kernel
+@kernel(inline=True)
 def _interpolate(Y, t, k, tau, y):
     """y = the state at time tau in row interval k (t[k−1] ≤ tau ≤ t[k]), linear between the rows."""
     span = t[k] - t[k - 1]
@@ -76,7 +76,7 @@ def _interpolate(Y, t, k, tau, y):
         y[i] = (1.0 - w) * Y[k - 1, i] + w * Y[k, i]
 
 
-@kernel
+@kernel(inline=True)
 def _row_after(t, tau, k):
     """The row interval that holds tau + 0: the first k ≥ the given one with t[k] > tau (or the last row)."""
     while k + 1 < t.size and t[k] <= tau:
@@ -84,7 +84,7 @@ def _row_after(t, tau, k):
     return k
 
 
-@kernel
+@kernel(inline=True)
 def _moved(y0, y1, fb, blk, floor):
     """How far the state moved from y0 to y1: the largest change of a block of the fed-back components (the void
     ratio; each model variable: ``blk`` holds the block starts within ``fb``), relative to the block's size at y0
@@ -100,7 +100,7 @@ def _moved(y0, y1, fb, blk, floor):
     return c
 
 
-@kernel
+@kernel(inline=True)
 def _flow_margin(work, m):
     """1 − |b|_m of the last control solve in ``work`` (1 where the rate form has no cone term)."""
     for i in range(6):
@@ -109,7 +109,7 @@ def _flow_margin(work, m):
     return 1.0
 
 
-@kernel
+@kernel(inline=True)
 def _resolution(a, b, nD, z):
     """The scale on which an effect's state matters: a + b|D| (intergranular strain: a fraction of R; the
     granular temperature: its stationary value c|D|), or half its own size where that is 0 (T_g decaying in a
@@ -184,7 +184,7 @@ def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zb
     return t
 
 
-@kernel
+@kernel(inline=True)
 def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on):
     """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress)."""
     for i in range(Y.shape[1]):
@@ -200,7 +200,7 @@ def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s
     return math.sqrt(acc)
 
 
-@kernel
+@kernel(inline=True)
 def _with(y, fb, delta, zidx, nz, z, out):
     """out = y + δ in the fed-back components, with the effect's state z."""
     for i in range(y.size):
@@ -211,7 +211,7 @@ def _with(y, fb, delta, zidx, nz, z, out):
         out[7 + zidx[i]] = z[i]
 
 
-@kernel
+@kernel(inline=True)
 def _add_direction(V, m, w):
     """Gram–Schmidt (twice) of w against the first m columns of V; a new column where w leaves their span by more
     than 1e-6 of its size. Returns the new count."""

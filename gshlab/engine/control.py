@@ -35,7 +35,7 @@ MAX_PIECE_ITER = 8
 MAX_NEWTON = 25
 
 
-@kernel
+@kernel(inline=True)
 def _matvec(M, x, out):
     for i in range(6):
         s = 0.0
@@ -44,7 +44,7 @@ def _matvec(M, x, out):
         out[i] = s
 
 
-@kernel
+@kernel(inline=True)
 def _residual(S, E, xdot, sd, D, r, sdabs):
     """r = S σ̇ + E D − ẋ; returns the relative size |r| / (|ẋ| + |S|·|σ̇|ₐ + |E|·|D|).
 
@@ -67,7 +67,7 @@ def _residual(S, E, xdot, sd, D, r, sdabs):
     return math.sqrt(num) / den
 
 
-@kernel
+@kernel(inline=True)
 def _closed_form(S, E, xdot, H, lam, s0, m, D, J, LU, piv, va, vb, vt):
     """D = a − s b with s = |D|_m ≥ 0 (see the module docstring). Returns a status."""
     for i in range(6):  # J = S H + E; the rows of S are sparse (a stress component, an invariant)
@@ -113,7 +113,7 @@ def _closed_form(S, E, xdot, H, lam, s0, m, D, J, LU, piv, va, vb, vt):
     return STATUS_OK
 
 
-@kernel
+@kernel(inline=True)
 def control_solve(cp, e, q, D, work):
     """Solve the mixed control ``cp`` (a :data:`ControlProblem`) at (e, q) for D (in: warm start, out: solution).
 

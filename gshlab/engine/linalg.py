@@ -13,7 +13,7 @@ from ..jit import kernel
 SINGULAR_PIVOT = 1e-13
 
 
-@kernel
+@kernel(inline=True)
 def lu_factor6(A, LU, piv):
     """Factor A (n x n) into LU in place of LU with row pivots piv. Returns the smallest |pivot| / max|A|
     (0 for an exactly singular or all-zero matrix)."""
@@ -58,7 +58,7 @@ def lu_factor6(A, LU, piv):
     return pmin / amax
 
 
-@kernel
+@kernel(inline=True)
 def lu_solve6(LU, piv, b, x):
     """Solve with a factorisation from lu_factor6: x = A⁻¹ b (b is not modified)."""
     n = LU.shape[0]

@@ -83,7 +83,7 @@ def stress_rows(mid, par, flags, Y, out):
 Norm = namedtuple("Norm", ["blocks", "floor", "newton_floor"])
 
 
-@kernel
+@kernel(inline=True)
 def error_norm(err, y, ynew, blk, floor):
     """Largest block-relative size of ``err``: max_b |err_b| / (max(|y_b|, |ynew_b|) + floor_b)."""
     r = 0.0
