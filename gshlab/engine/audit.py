@@ -58,7 +58,10 @@ TURN = 0.01  # 1 − cos of the angle between the strain rate and the one the Ja
 #: a piece ends where the effect's own state moved by this fraction of its resolution scale ...
 EFFECT_PIECE = 1.0
 #: ... and that state is integrated in sub-steps that move it by at most this fraction
-EFFECT_STEP = 0.05
+EFFECT_STEP = 0.1
+#: the twin's strain rate and the effect's state over a piece are consistent once a pass changes the strain rate by
+#: at most this fraction of it
+CONSISTENT = 1e-2
 #: pieces closer than this to the flow surface (1 − |b|_m) carry the perturbation through unchanged
 FLOW_MARGIN = 0.1
 MAX_SUBSTEPS = 64  # trapezoidal sub-steps of δ per stretch between rows; beyond them implicit Euler
@@ -439,7 +442,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                     cross += r * dD_prev[i]
                     size += Dz[i] * Dz[i]
                     dD_prev[i] = r
-                if miss <= 1e-6 * size:
+                if miss <= CONSISTENT * CONSISTENT * size:
                     break
                 rate = cross / prev if prev > 0.0 else 0.0
                 gain = rate / (1.0 - rate) if 0.0 < rate < 0.99 else 0.0
