@@ -3,7 +3,8 @@ effect would have changed (``dropped``) against the rerun with the effect switch
 
     python benchmarks/audit_bench.py                  # every case (about a minute)
     python benchmarks/audit_bench.py --quick          # a subset
-    python benchmarks/audit_bench.py --json out.json  # the rows as JSON (tests/test_audit.py reads --quick's)
+    python benchmarks/audit_bench.py --json out.json  # the rows as JSON
+    python benchmarks/audit_bench.py --repeat 1       # each run timed once (default: the median of 5 more)
 
 The relative contribution (SPEC, docs/effects.md) is max over the output rows of |σ_on − σ_off| / max |σ_off|
 (Frobenius norms of the full stress tensors), over the rows both runs have. The rerun is the same path with the
@@ -11,16 +12,18 @@ effect switched on: ``--effects auto,NAME`` (``igs=True`` for intergranular stra
 model with the effect added for the bench scenes (gshlab.studies.bench.SCENES). A row passes when the estimate is
 within a factor 3 of the rerun where the rerun exceeds 1e-3, and below 3e-3 where it does not. The viscous stress is
 never fed back (no rerun exists): its rows report the estimate alone. ``audit_s`` is the audit of the whole run (all
-its left-out effects), ``run_s`` the run's own integration (``seconds``), both from the same run.
+its left-out effects), ``run_s`` the run's own integration (``seconds``), both from the same runs: the medians
+of ``--repeat`` more runs of the case (default 5).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 import time
 
-from gshlab.studies.audit_check import effect_rows, path_change, within_bounds
+from gshlab.studies.audit_check import effect_rows, path_change, quiet_run, within_bounds
 
 #: lab cases: (name, test, model, options); every effect the model leaves out is checked
 K = {"material": "karlsruhe"}
@@ -61,7 +64,7 @@ LAB_CASES = [
     ("gsh triaxial without convective (vw-fitted)", "triaxial", "gsh",
      dict(G, axial_strain=0.05, effects="elasticity,relaxation,tg_stationary,density")),
 ]
-#: the quick subset (tests/test_audit.py): one case per kind of estimate, a few seconds in all
+#: the quick subset: one case per kind of estimate, a few seconds in all (tests/test_audit.py checks its own list)
 QUICK = ("vw triaxial (quick start)", "vw undrained cycles ±5e-5", "gsh drained strain cycles ±3e-5 (seed-elastic)",
          "vw oedometer load-unload-reload", "vw DSS without jaumann", "gsh undrained triaxial (vw-fitted)",
          "gsh triaxial without density (vw-fitted)")
@@ -77,14 +80,25 @@ def _row(case, model, effect, off, on, scene=""):
             "run_rhs": off.stats.rhs_evals}
 
 
-def lab_rows(name, test, model, options):
-    rows = effect_rows(name, test, dict(options, model=model))
-    return [{"case": name, "scene": "", "model": r["model"], "effect": r["effect"], "estimate": r["estimate"],
-             "rerun": r["rerun"], "ratio": r["ratio"], "ok": r["within_bounds"], "audit_s": r["audit_seconds"],
-             "run_s": r["seconds_auto"], "audit_rhs": r["audit_rhs"], "run_rhs": r["rhs_auto"]} for r in rows]
+def median_costs(make, repeat: int) -> dict:
+    """The median run and audit seconds of ``repeat`` runs made by ``make()`` (each a fresh, audited result): a
+    single run of a millisecond scatters by tens of per cent on a shared machine."""
+    runs = [make() for _ in range(repeat)]
+    return {"run_s": statistics.median(r.stats.seconds for r in runs),
+            "audit_s": statistics.median(r.stats.audit_seconds for r in runs)}
 
 
-def bench_rows(scenes=None):
+def lab_rows(name, test, model, options, repeat=1):
+    options = dict(options, model=model)
+    rows = effect_rows(name, test, options)
+    cost = median_costs(lambda: quiet_run(test, options), repeat) if rows and repeat > 1 else {}
+    return [dict({"case": name, "scene": "", "model": r["model"], "effect": r["effect"], "estimate": r["estimate"],
+                  "rerun": r["rerun"], "ratio": r["ratio"], "ok": r["within_bounds"], "audit_s": r["audit_seconds"],
+                  "run_s": r["seconds_auto"], "audit_rhs": r["audit_rhs"], "run_rhs": r["rhs_auto"]}, **cost)
+            for r in rows]
+
+
+def bench_rows(scenes=None, repeat=1):
     """Every bench scene and model: the run as the bench makes it, audited; the rerun with each left-out effect."""
     from gshlab.engine.driver import simulate
     from gshlab.studies.bench import SCENES
@@ -100,28 +114,33 @@ def bench_rows(scenes=None):
                 continue
             model = bm.build()
             start = scene.start(bm, model)
-            off = simulate(model, path, start)
-            audit(off, None, auto=False)
+            def audited():
+                res = simulate(model, path, start)
+                audit(res, None, auto=False)
+                return res
+
+            off = audited()
+            cost = median_costs(audited, repeat) if off.dropped and repeat > 1 else {}
             for effect in off.dropped:
                 if effect == "viscosity":
-                    rows.append(_row(f"bench {scene.name}", bm.label, effect, off, None, scene.name))
+                    rows.append(dict(_row(f"bench {scene.name}", bm.label, effect, off, None, scene.name), **cost))
                     continue
                 on_effects = sorted(model.effects_with(effect))
                 twin = build_model(model.name, bm.material, dict(bm.params), on_effects)
                 on = simulate(twin, path, start)
-                rows.append(_row(f"bench {scene.name}", bm.label, effect, off, on, scene.name))
+                rows.append(dict(_row(f"bench {scene.name}", bm.label, effect, off, on, scene.name), **cost))
     return rows
 
 
-def table(quick: bool = False) -> list[dict]:
+def table(quick: bool = False, repeat: int = 1) -> list[dict]:
     import gshlab
 
     gshlab.triaxial(model="vw", axial_strain=1e-3, points=2)  # load the kernels before timing anything
-    rows = bench_rows(QUICK_BENCH if quick else None)
+    rows = bench_rows(QUICK_BENCH if quick else None, repeat)
     for name, test, model, options in LAB_CASES:
         if quick and name not in QUICK:
             continue
-        rows.extend(lab_rows(name, test, model, options))
+        rows.extend(lab_rows(name, test, model, options, repeat))
     return rows
 
 
@@ -153,11 +172,15 @@ def print_table(rows, out=sys.stdout):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="the subset tests/test_audit.py checks")
+    ap.add_argument("--quick", action="store_true", help="one case per kind of estimate")
     ap.add_argument("--json", help="write the rows here")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="time each audited run this many more times; its cost columns are the medians (default 5)")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     tic = time.perf_counter()
-    rows = table(args.quick)
+    rows = table(args.quick, args.repeat)
     print_table(rows)
     print(f"({time.perf_counter() - tic:.0f} s)")
     if args.json:
