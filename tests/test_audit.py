@@ -9,7 +9,7 @@ import json
 import pytest
 
 import gshlab
-from gshlab.studies.audit_check import effect_rows, within_bounds
+from gshlab.studies.audit_check import effect_rows, path_change, within_bounds
 
 K = {"material": "karlsruhe"}
 G = {"material": "karlsruhe-gshfit"}
@@ -52,6 +52,41 @@ def test_the_issue_s_cases_are_now_informative():
     r = {x["effect"]: x for x in effect_rows("gsh", "cyclic", dict(K, model="gsh", amplitude=3e-5,
                                                                  drained=True))}["tg_dynamic"]
     assert 1e-3 < r["rerun"] < 1e-2 and r["rerun"] / 3 < r["estimate"] < 3 * r["rerun"]
+
+
+def _compare_triaxial(**options):
+    """The first result of ``gshlab compare triaxial`` (its path refines the small strains: two short segments
+    before the long one), GSH on karlsruhe, its warnings kept in the result."""
+    import contextlib
+    import io
+
+    from gshlab.tests_lab.compare import COMPARE
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        return COMPARE["triaxial"].lab_run(dict(model="gsh", material="karlsruhe", **options), "api").results[0]
+
+
+@pytest.mark.parametrize("effect", ["tg_dynamic", "ext_density_B"])
+def test_compare_triaxial_s_gsh_estimates_stay_within_bounds_of_the_rerun(effect):
+    """Found by the golden outputs: on this path one piece spans the long segment's 95 rows, where the Jacobian
+    taken earlier made δ grow without bound (estimates of 3e20 and 2e15 against reruns of 2e-3 and 5e-2). A piece
+    whose δ grows under an aged Jacobian is now done again with a fresh one."""
+    off = _compare_triaxial()
+    on = _compare_triaxial(effects=f"auto,{effect}")
+    rerun = path_change(off, on)
+    assert rerun / 3 < off.dropped[effect] < 3 * rerun, (off.dropped[effect], rerun)
+
+
+def test_an_estimate_covers_the_rows_the_run_with_the_effect_would_have():
+    """GSH on its default material (ham-river), drained: with ext_density_B the run reaches its flow surface at
+    row 54 of 101, and the twin's control finds no strain rate on the recorded path from row 10; the estimate
+    stops there, within bounds of the rerun (it was 8e3 against 0.11), and the JSON says how many rows it covers."""
+    rows = {r["effect"]: r for r in effect_rows("gsh", "triaxial", {"model": "gsh"})}
+    assert rows["ext_density_B"]["within_bounds"], rows["ext_density_B"]
+    df = gshlab.triaxial(model="gsh")
+    run = df.attrs["gshlab"]["runs"][0]
+    assert 0 < run["dropped_rows"]["ext_density_B"] < len(df)
+    assert set(run["dropped_rows"]) <= set(run["dropped"])
 
 
 def test_within_bounds_is_two_sided():

@@ -11,6 +11,7 @@ import gshlab
 from gshlab.engine.driver import simulate
 from gshlab.engine.path import Control, Path, Segment, Start, repeat
 from gshlab.errors import InputError
+from gshlab.studies.audit_check import within_bounds
 from gshlab.tests_lab.common import build_model
 
 
@@ -66,8 +67,12 @@ def test_stiff_full_tg_gsh_explicit_methods_refine_or_fail_cleanly(cli, tmp_path
     auto = gshlab.triaxial(model="gsh", axial_strain=0.02, points=20)
     full = gshlab.triaxial(model="gsh", axial_strain=0.02, points=20, effects="all")
     assert full.attrs["gshlab"]["rhs_evals"] > 10 * auto.attrs["gshlab"]["rhs_evals"]
-    estimate = auto.attrs["gshlab"]["dropped"]["gsh"]["tg_dynamic"]  # what the audit says T_g dynamics would add
-    assert np.abs(full.q - auto.q).max() <= estimate * full.q.abs().max()
+    # what the audit says T_g dynamics would add, against what they add: the relative change of the stress path
+    # (docs/effects.md; axisymmetric, |σ| = √(σ_a² + 2σ_r²)), within the audit's bounds on both sides
+    estimate = auto.attrs["gshlab"]["dropped"]["gsh"]["tg_dynamic"]
+    size = np.sqrt(auto.sig_a ** 2 + 2.0 * auto.sig_r ** 2).max()
+    change = np.sqrt((full.sig_a - auto.sig_a) ** 2 + 2.0 * (full.sig_r - auto.sig_r) ** 2).max() / size
+    assert within_bounds(estimate, change), (estimate, change)
     # a fixed-step explicit method with steps far beyond its stability limit fails cleanly: exit 1, no NaN, no
     # traceback, the partial data saved beside the untouched target file
     target = tmp_path / "stiff.csv"

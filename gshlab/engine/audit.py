@@ -23,14 +23,20 @@ rows) and one per effect (F_on there; up to four for an effect with its own stat
 audited at once. J is computed by forward differences only along the directions the perturbations can take: the
 span of the run's own states and of the twins' starts (:func:`_run_basis`: three directions for a triaxial path of
 an isotropic model instead of seven), widened by any forcing or δ that leaves it; again only when the state moved
-by :data:`JACOBIAN_AGE`, the strain rate turned by more than :data:`TURN` or the segment changed. δ is advanced over
+by :data:`JACOBIAN_AGE`, the strain rate turned by more than :data:`TURN`, the segment changed or a forcing or δ left
+the directions it was taken along (by :data:`OFF_SPAN`); and a piece over which δ grew under an aged J by more than
+:data:`GROWTH` times what its start and forcing explain is done again with a fresh one (near a flow surface J
+changes faster than the state, and a piece can span a whole segment whose state hardly moves). δ is advanced over
 a piece by the trapezoidal rule in sub-steps with |h λ| ≤ 1/2 (λ bounded by the scaled ∞-norm of J), implicit
 Euler where even 64 sub-steps cannot resolve a stiff mode (which has then decayed anyway). The run's own rhs count
 is the yardstick: the audit's (``audit_rhs_evals``) is below it on every lab scene's standard test.
 
 Where the linearisation cannot hold: near a flow surface (the mixed control's |b|_m → 1, gshlab.engine.control)
 an infinitesimal change of state changes the strain rate without bound, so a first-order perturbation says
-nothing; pieces whose off-run is within :data:`FLOW_MARGIN` of it carry δ and z through unchanged. Where one output
+nothing; pieces whose off-run is within :data:`FLOW_MARGIN` of it carry δ and z through unchanged. Where the
+twin's own run would stop — its control finds no strain rate on the recorded path, or its state y + δ ⊕ z leaves
+one of its limits — the estimate stops too (the rerun's comparison is over the rows both runs have), and
+:func:`relative_contributions` says over how many rows it was made. Where one output
 row interval spans more than a piece's change of state, the states between the rows are interpolated linearly,
 and the estimate is only as good as that interpolation.
 """
@@ -55,6 +61,12 @@ WINDOW = 0.2
 #: by TURN, or the segment changed); in between it is corrected along δ at every piece
 JACOBIAN_AGE = 0.3
 TURN = 0.01  # 1 − cos of the angle between the strain rate and the one the Jacobian was taken at
+#: a piece advanced under an aged Jacobian is done again with a fresh one where a perturbation grew by more than this
+#: factor beyond what its start and forcing explain (near a flow surface the Jacobian changes faster than the state)
+GROWTH = 1.5
+#: ... or when a perturbation or its forcing lies outside the directions the Jacobian was taken along by more than
+#: this fraction (it is known only on their span)
+OFF_SPAN = 0.1
 #: a piece ends where the effect's own state moved by this fraction of its resolution scale ...
 EFFECT_PIECE = 1.0
 #: ... and that state is integrated in sub-steps that move it by at most this fraction
@@ -66,8 +78,10 @@ CONSISTENT = 1e-2
 FLOW_MARGIN = 0.1
 MAX_SUBSTEPS = 64  # trapezoidal sub-steps of δ per stretch between rows; beyond them implicit Euler
 FD_STEP = 1.4901161193847656e-08  # √(machine epsilon)
-#: counters of :func:`perturbation` (``stats``): right-hand sides, Jacobians, pieces, pieces at a flow surface
-RHS, JACOBIANS, PIECES, FROZEN = 0, 1, 2, 3
+#: counters of :func:`perturbations` (``stats``): right-hand sides, Jacobians, pieces, pieces at a flow surface, pieces
+#: done again with a fresh Jacobian
+RHS, JACOBIANS, PIECES, FROZEN, REDONE = 0, 1, 2, 3, 4
+COUNTERS = 5
 
 
 @kernel(inline=True)
@@ -188,19 +202,83 @@ def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zb
 
 
 @kernel(inline=True)
-def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on):
-    """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress)."""
+def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on, lim):
+    """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress); −1 where that state is beyond one of the
+    twin's limits (its run would have stopped before row k)."""
     for i in range(Y.shape[1]):
         yon[i] = Y[k, i]
     for i in range(fb.size):
         yon[fb[i]] += delta[i]
     for i in range(nz):
         yon[7 + zidx[i]] = z[i]
+    for i in range(lim.size):
+        lim[i] = math.inf
+    dispatch.margins(mid, par, flags_on, yon[6], yon[7:], lim)
+    for i in range(lim.size):
+        if not lim[i] >= 0.0:
+            return -1.0
     dispatch.stress(mid, par, flags_on, yon[6], yon[7:], s_on)
     acc = 0.0
     for i in range(6):
         acc += (s_on[i] - sig[k, i]) ** 2
     return math.sqrt(acc)
+
+
+@kernel(inline=True)
+def _off_span(V, m, v, scale, w):
+    """How far v (scaled by ``scale``) lies outside the span of the first m columns of V (orthonormal): the size
+    of its part off the span relative to its size (0 for v = 0)."""
+    nf = w.size
+    size = 0.0
+    for i in range(nf):
+        w[i] = v[i] / scale[i]
+        size += w[i] * w[i]
+    if size == 0.0:
+        return 0.0
+    for jj in range(m):
+        dot = 0.0
+        for i in range(nf):
+            dot += w[i] * V[i, jj]
+        for i in range(nf):
+            w[i] -= dot * V[i, jj]
+    left = 0.0
+    for i in range(nf):
+        left += w[i] * w[i]
+    return math.sqrt(left / size)
+
+
+@kernel(inline=True)
+def _scaled_norm(v, scale):
+    acc = 0.0
+    for i in range(v.size):
+        acc += (v[i] / scale[i]) ** 2
+    return math.sqrt(acc)
+
+
+@kernel(inline=True)
+def _jacobian(cp, y, D, f0, V0, m0, frc, delta, moving, scale, fb, Vw, wv, yp, Dc, fp, work, JV, J):
+    """J = ∂F/∂y at y (F(y) = f0 under the control ``cp``, strain rate D) by forward differences along the
+    directions the perturbations can take (:func:`_directions`: the first columns of Vw), exact on their span and 0
+    off it. Returns how many directions (right-hand sides) it took."""
+    nf = fb.size
+    m = _directions(V0, m0, frc, delta, moving, scale, Vw, wv)
+    for i in range(y.size):
+        yp[i] = y[i]
+    for jj in range(m):
+        for i in range(nf):
+            yp[fb[i]] = y[fb[i]] + FD_STEP * scale[i] * Vw[i, jj]
+        for i in range(6):
+            Dc[i] = D[i]
+        st = rhs(cp, yp, Dc, fp, work)
+        for i in range(nf):
+            JV[i, jj] = (fp[fb[i]] - f0[fb[i]]) / FD_STEP if st == STATUS_OK else 0.0
+    for i in range(nf):  # J = Σ_j (J s∘v_j) ⊗ (v_j / s)
+        for kk in range(nf):
+            acc = 0.0
+            for jj in range(m):
+                acc += JV[i, jj] * Vw[kk, jj]
+            J[i, kk] = acc / scale[kk]
+    return m
 
 
 @kernel(inline=True)
@@ -279,14 +357,16 @@ def _directions(V0, m0, frc, delta, moving, scale, Vw, w):
 
 @kernel
 def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, scale, blk,
-                  floor, zidx, nz, za, zb, y0_on, out, stats):
+                  floor, zidx, nz, za, zb, y0_on, lim, out, upto, stats):
     """The first-order perturbations of the recorded rows ``Y`` (times ``t``, the segment of each row ``rowseg``,
     the recorded stresses ``sig``; the segments' controls ``S``, ``E``, ``xdot``, ``spin`` stacked) by switching
     the model's effect flags from ``flags_off`` to each ``flags_on[j]`` (module docstring); the pieces, the run's own
     right-hand sides and the Jacobian are shared by all effects. ``fb``: the components of y that feed back (the
     void ratio and the model state the rate form reads), ``scale`` their sizes, ``blk`` and ``floor`` their blocks
     (:func:`_moved`); per effect j: ``zidx[j, :nz[j]]`` its own state (indices into q) with resolution scales
-    ``za``, ``zb``, and ``y0_on[j]`` the twin's start. out[j, k] = |σ_on − σ_k| at row k."""
+    ``za``, ``zb``, and ``y0_on[j]`` the twin's start; ``lim`` a buffer for the twins' margins (as long as the
+    longest list of limits). out[j, k] = |σ_on − σ_k| at row k for k < upto[j] (in: the rows; out: fewer where the
+    twin's run would have stopped: its control found no strain rate, or its state left one of its limits)."""
     n, ny = Y.shape
     ne = flags_on.size
     nf = fb.size
@@ -320,6 +400,9 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     delta = np.zeros((ne, nf))
     frc = np.zeros((ne, nf))
     moving = np.zeros(ne, dtype=np.bool_)
+    mJ = 0
+    delta0 = np.zeros((ne, nf))
+    upto0 = np.zeros(ne, dtype=np.int64)
     rv = np.empty(nf)
     zeros = np.zeros(nf)
     s_on = np.empty(6)
@@ -340,7 +423,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         for i in range(nz[j]):
             z[j, i] = y0_on[j, 7 + zidx[j, i]]
             zbar[j, i] = z[j, i]
-        out[j, 0] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], 0, yon, s_on)
+        out[j, 0] = max(_stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], 0, yon,
+                                       s_on, lim), 0.0)
     H = np.empty((6, 6))
     lam = np.empty(6)
     s0 = np.empty(6)
@@ -408,7 +492,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         any_moving = False
         for j in range(ne):
             moving[j] = False
-            if not ok:
+            if not ok or upto[j] < n:
                 continue
             cp_on = ControlProblem(mid, par, flags_on[j], pw_on[j], S[s], E[s], xdot[s], spin[s])
             for i in range(6):
@@ -449,7 +533,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 for i in range(6):
                     Dz[i] = Don[j, i] + gain * dD_prev[i]
                 prev = miss
-            if not good:
+            if not good:  # the twin's control has no strain rate here: its run stops, and so does the estimate
+                upto[j] = min(upto[j], recorded + 1)
                 continue
             for i in range(nz[j]):
                 z[j, i] = qz[zidx[j, i]]
@@ -471,25 +556,20 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                     n1 += D[i] * D[i]
                     n2 += DJ[i] * DJ[i]
                 fresh = _moved(yJ, y, fb, blk, floor) > JACOBIAN_AGE or dot < (1.0 - TURN) * math.sqrt(n1 * n2)
-            if fresh:  # J = ∂F_off/∂y by forward differences along the directions the perturbations can take
-                m = _directions(V0, m0, frc, delta, moving, scale, Vw, wv)
-                for i in range(ny):
-                    yp[i] = y[i]
-                for jj in range(m):
-                    for i in range(nf):
-                        yp[fb[i]] = y[fb[i]] + FD_STEP * scale[i] * Vw[i, jj]
-                    for i in range(6):
-                        Dc[i] = D[i]
-                    st = rhs(cp_off, yp, Dc, fp, work)
-                    for i in range(nf):
-                        JV[i, jj] = (fp[fb[i]] - f0[fb[i]]) / FD_STEP if st == STATUS_OK else 0.0
-                for i in range(nf):  # J = Σ_j (J s∘v_j) ⊗ (v_j / s): exact on the span, 0 off it
-                    for kk in range(nf):
-                        acc = 0.0
-                        for jj in range(m):
-                            acc += JV[i, jj] * Vw[kk, jj]
-                        J[i, kk] = acc / scale[kk]
-                stats[RHS] += m
+                for j in range(ne):  # an aged Jacobian that does not know where a perturbation goes
+                    if not fresh and moving[j]:
+                        fresh = (_off_span(Vw, mJ, delta[j], scale, wv) > OFF_SPAN
+                                 or _off_span(Vw, mJ, frc[j], scale, wv) > OFF_SPAN)
+        recorded0 = recorded
+        for j in range(ne):
+            upto0[j] = upto[j]
+            for i in range(nf):
+                delta0[j, i] = delta[j, i]
+        for attempt in range(2):  # the second with a fresh Jacobian, where a δ grew under the aged one
+            if any_moving and fresh:  # J = ∂F_off/∂y by forward differences along the perturbations' directions
+                mJ = _jacobian(cp_off, y, D, f0, V0, m0, frc, delta, moving, scale, fb, Vw, wv, yp, Dc, fp, work, JV,
+                               J)
+                stats[RHS] += mJ
                 stats[JACOBIANS] += 1.0
                 have_J = True
                 seg_J = s
@@ -498,65 +578,95 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                     yJ[i] = y[i]
                 for i in range(6):
                     DJ[i] = D[i]
-        rho = 0.0  # a bound of |λ| of J in the scaled components
-        if any_moving:
-            for i in range(nf):
-                acc = 0.0
-                for jj in range(nf):
-                    acc += abs(J[i, jj]) * scale[jj] / scale[i]
-                rho = max(rho, acc)
-        # advance every δ from a to b, stopping at every row on the way to record it
-        tau = a
-        kr = k
-        while tau < b:
-            te = min(t[kr], b)
-            dt = te - tau
-            if any_moving and dt > 0.0:
-                m = int(min(float(MAX_SUBSTEPS), max(1.0, math.ceil(2.0 * rho * dt))))
-                h = dt / m
-                theta = 0.5 if rho * h <= 0.5 + 1e-12 else 1.0
-                if h != lu_h:
-                    for i in range(nf):
-                        for jj in range(nf):
-                            M[i, jj] = -theta * h * J[i, jj]
-                        M[i, i] += 1.0
-                    lu_factor6(M, LU, piv)
-                    lu_h = h
-                for j in range(ne):
-                    if not moving[j]:
-                        continue
-                    for it in range(m):
+            rho = 0.0  # a bound of |λ| of J in the scaled components
+            if any_moving:
+                for i in range(nf):
+                    acc = 0.0
+                    for jj in range(nf):
+                        acc += abs(J[i, jj]) * scale[jj] / scale[i]
+                    rho = max(rho, acc)
+            # advance every δ from a to b, stopping at every row on the way to record it
+            tau = a
+            kr = k
+            while tau < b:
+                te = min(t[kr], b)
+                dt = te - tau
+                if any_moving and dt > 0.0:
+                    m = int(min(float(MAX_SUBSTEPS), max(1.0, math.ceil(2.0 * rho * dt))))
+                    h = dt / m
+                    theta = 0.5 if rho * h <= 0.5 + 1e-12 else 1.0
+                    if h != lu_h:
                         for i in range(nf):
-                            acc = delta[j, i] + h * frc[j, i]
-                            if theta < 1.0:
-                                for jj in range(nf):
-                                    acc += (1.0 - theta) * h * J[i, jj] * delta[j, jj]
-                            rv[i] = acc
-                        lu_solve6(LU, piv, rv, delta[j])
-            tau = te
-            while recorded + 1 < n and t[recorded + 1] <= tau:
-                recorded += 1
-                for j in range(ne):
-                    out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
-                                                      zbar[j] if ok else z[j], recorded, yon, s_on)
-            if kr + 1 < n and te >= t[kr]:
-                kr += 1
-            elif te >= b:
+                            for jj in range(nf):
+                                M[i, jj] = -theta * h * J[i, jj]
+                            M[i, i] += 1.0
+                        lu_factor6(M, LU, piv)
+                        lu_h = h
+                    for j in range(ne):
+                        if not moving[j]:
+                            continue
+                        for it in range(m):
+                            for i in range(nf):
+                                acc = delta[j, i] + h * frc[j, i]
+                                if theta < 1.0:
+                                    for jj in range(nf):
+                                        acc += (1.0 - theta) * h * J[i, jj] * delta[j, jj]
+                                rv[i] = acc
+                            lu_solve6(LU, piv, rv, delta[j])
+                tau = te
+                while recorded + 1 < n and t[recorded + 1] <= tau:
+                    recorded += 1
+                    for j in range(ne):
+                        if recorded < upto[j]:
+                            c = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
+                                               zbar[j] if ok else z[j], recorded, yon, s_on, lim)
+                            if c < 0.0:
+                                upto[j] = recorded
+                            else:
+                                out[j, recorded] = c
+                if kr + 1 < n and te >= t[kr]:
+                    kr += 1
+                elif te >= b:
+                    break
+            if attempt == 1 or not any_moving or fresh:
                 break
+            grew = False  # without growth |δ(b)| ≤ |δ(a)| + (b − a)|frc| (scaled); beyond GROWTH times that: redo
+            for j in range(ne):
+                if moving[j] and _scaled_norm(delta[j], scale) > GROWTH * (
+                        _scaled_norm(delta0[j], scale) + (b - a) * _scaled_norm(frc[j], scale)):
+                    grew = True
+            if not grew:
+                break
+            stats[REDONE] += 1.0
+            fresh = True
+            for j in range(ne):
+                for kk in range(recorded0 + 1, recorded + 1):
+                    out[j, kk] = 0.0
+                upto[j] = upto0[j]
+                for i in range(nf):
+                    delta[j, i] = delta0[j, i]
+            recorded = recorded0
         a = b
         k = _row_after(t, a, k)
     while recorded + 1 < n:
         recorded += 1
         for j in range(ne):
-            out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j],
-                                              recorded, yon, s_on)
+            if recorded < upto[j]:
+                c = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], recorded, yon,
+                                   s_on, lim)
+                if c < 0.0:
+                    upto[j] = recorded
+                else:
+                    out[j, recorded] = c
 
 
-def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None) -> dict:
+def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, rows=None) -> dict:
     """{effect: max_k |σ_on − σ_k| / max_k |σ_k|} over the first ``n`` rows of ``res``, if its model were each
     plan's twin (:class:`gshlab.models.base.AuditPlan`: the same state layout, the effect on; its own ``state`` and
-    ``resolution``), by :func:`perturbations`. ``feedback``: indices into q of the model state the rate form reads
-    (default all). A twin that refuses the run's start (InputError) is left out."""
+    ``resolution``), by :func:`perturbations`; over fewer rows where the twin's run would have stopped earlier (as
+    the rerun's comparison is over the rows both runs have): ``rows`` (a dict) gets {effect: rows covered} for
+    those. ``feedback``: indices into q of the model state the rate form reads (default all). A twin that refuses
+    the run's start (InputError) is left out."""
     from ..errors import InputError
     from ..jit import compile_for, is_compiled
 
@@ -591,18 +701,26 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None) 
     scale, blk, floor = _scales(model, Y, q_fb)
     S, E, xdot, spin = res.controls
     out = np.zeros((ne, n))
+    upto = np.full(ne, n, dtype=np.int64)
     args = (int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise),
             np.array([p.twin.flags for _, p in twins], dtype=np.int64),
             np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
             np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64), sig, fb, scale, blk,
-            floor, zidx, nz, za, zb, np.array(starts), out, np.zeros(4) if stats is None else stats)
+            floor, zidx, nz, za, zb, np.array(starts), np.empty(max(1, max(len(p.twin.limits) for _, p in twins))),
+            out, upto, np.zeros(COUNTERS) if stats is None else stats)
     if not is_compiled(perturbations):  # loading the kernel is the process's first-use cost, not the audit's
         tic = time.perf_counter()
         compile_for(perturbations, args)
         res.stats.compile_seconds += time.perf_counter() - tic
     perturbations(*args)
-    top = float(np.sqrt((sig * sig).sum(axis=1)).max())
-    return {eff: (float(out[j].max()) / top if top > 0.0 else 0.0) for j, (eff, _) in enumerate(twins)}
+    size = np.sqrt((sig * sig).sum(axis=1))
+    est = {}
+    for j, (eff, _) in enumerate(twins):  # over the rows the twin's run would have: its largest stress too
+        top = float(size[:max(int(upto[j]), 1)].max())
+        est[eff] = float(out[j].max()) / top if top > 0.0 else 0.0
+        if rows is not None and upto[j] < n:
+            rows[eff] = int(upto[j])
+    return est
 
 
 def _scales(model, Y, q_fb) -> tuple:

@@ -77,6 +77,8 @@ class Result:
     stopped: Stopped | None = None
     extra: dict = field(default_factory=dict)  # lab-level columns (u_pore, ...) set by the test builders
     dropped: dict = field(default_factory=dict)  # effect -> estimated largest relative contribution (audit)
+    #: effect -> the rows its estimate covers, where fewer than the run's (the run with it would have stopped there)
+    dropped_rows: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     #: (S, E, ẋ, spin) of each segment's control as solved (gshlab.engine.driver.stacked_controls)
     controls: tuple | None = None
@@ -132,6 +134,8 @@ class Result:
         d.update(self.stats.as_dict())
         if self.dropped:
             d["dropped"] = dict(self.dropped)
+        if self.dropped_rows:
+            d["dropped_rows"] = dict(self.dropped_rows)
         if self.stopped is not None:
             d["stopped"] = self.stopped.as_dict()
         return d

@@ -477,7 +477,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     import sys
     import time
 
-    from ..engine.audit import RHS, relative_contributions
+    from ..engine.audit import COUNTERS, RHS, relative_contributions
     from ..scenes import allowance
 
     tic, loading = time.perf_counter(), res.stats.compile_seconds
@@ -502,8 +502,9 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
         else:
             twins[eff] = plan
     if twins:  # a twin that refuses this start (a void ratio outside its bounds) gets no estimate
-        counts = np.zeros(4)
-        dropped.update(relative_contributions(res, n, twins, model.audit_feedback(), counts))
+        counts = np.zeros(COUNTERS)
+        res.dropped_rows = {}
+        dropped.update(relative_contributions(res, n, twins, model.audit_feedback(), counts, res.dropped_rows))
         res.stats.audit_rhs_evals = int(counts[RHS])
     dropped = {eff: dropped[eff] for eff in off if eff in dropped}
     res.dropped = dropped
