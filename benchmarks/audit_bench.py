@@ -5,6 +5,7 @@ effect would have changed (``dropped``) against the rerun with the effect switch
     python benchmarks/audit_bench.py --quick          # a subset
     python benchmarks/audit_bench.py --json out.json  # the rows as JSON
     python benchmarks/audit_bench.py --repeat 1       # each run timed once (default: the median of 5 more)
+    python benchmarks/audit_bench.py --scenes         # the lab scenes' tables of benchmarks/README.md (Markdown)
 
 The relative contribution (SPEC, docs/effects.md) is max over the output rows of |σ_on − σ_off| / max |σ_off|
 (Frobenius norms of the full stress tensors), over the rows both runs have. The rerun is the same path with the
@@ -19,11 +20,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import time
 
-from gshlab.studies.audit_check import effect_rows, path_change, quiet_run, within_bounds
+from gshlab.studies.audit_check import effect_rows, median_seconds, path_change, quiet_run, within_bounds
 
 #: lab cases: (name, test, model, options); every effect the model leaves out is checked
 K = {"material": "karlsruhe"}
@@ -41,6 +41,7 @@ LAB_CASES = [
     ("vw constant-p triaxial", "triaxial", "vw", dict(K, constant_p=True, axial_strain=0.1)),
     ("kolymbas drained triaxial", "triaxial", "kolymbas", {}),
     ("gsh drained triaxial (seed-elastic)", "triaxial", "gsh", K),
+    ("gsh drained triaxial (its default material, ham-river)", "triaxial", "gsh", {}),
     ("gsh undrained triaxial (seed-elastic)", "triaxial", "gsh", dict(K, drained=False, axial_strain=0.05)),
     ("gsh undrained triaxial (vw-fitted)", "triaxial", "gsh", dict(G, drained=False, axial_strain=0.05)),
     # reversals
@@ -81,11 +82,9 @@ def _row(case, model, effect, off, on, scene=""):
 
 
 def median_costs(make, repeat: int) -> dict:
-    """The median run and audit seconds of ``repeat`` runs made by ``make()`` (each a fresh, audited result): a
-    single run of a millisecond scatters by tens of per cent on a shared machine."""
-    runs = [make() for _ in range(repeat)]
-    return {"run_s": statistics.median(r.stats.seconds for r in runs),
-            "audit_s": statistics.median(r.stats.audit_seconds for r in runs)}
+    """The median run and audit seconds of ``repeat`` runs made by ``make()`` (gshlab.studies.audit_check)."""
+    m = median_seconds(make, repeat)
+    return {"run_s": m["seconds_auto"], "audit_s": m["audit_seconds"]}
 
 
 def lab_rows(name, test, model, options, repeat=1):
@@ -170,16 +169,49 @@ def print_table(rows, out=sys.stdout):
           file=out)
 
 
+def _g(x) -> str:
+    return f"{x:.2g}" if x >= 1e-3 else f"{x:.1e}"
+
+
+def scene_tables(repeat: int, out=sys.stdout) -> None:
+    """The lab scenes' tables of benchmarks/README.md ("The audit against the rerun"), as Markdown: every estimate
+    that is not an exact zero against its rerun, then per scene and model the cost of auto + audit against every
+    effect on (medians of ``repeat`` runs)."""
+    from gshlab.studies.audit_check import audit_table, summary
+
+    t = audit_table(repeat=repeat)
+    shown = t[t.rerun.notna() & (t.estimate > 0.0)]
+    print("| scene | model | effect | estimate | rerun | estimate / rerun |\n|---|---|---|---|---|---|", file=out)
+    for r in shown.itertuples():
+        print(f"| {r.scene} | {r.model} | {r.effect} | {_g(r.estimate)} | {_g(r.rerun)} | {r.ratio:.2f} |", file=out)
+    print("\n| scene | model | run ms | audit ms | run rhs | audit rhs | all ms | all rhs |\n"
+          "|---|---|---|---|---|---|---|---|", file=out)
+    runs = t.drop_duplicates(["scene", "model"])
+    for r in runs.itertuples():
+        print(f"| {r.scene} | {r.model} | {r.seconds_auto * 1e3:.2f} | {r.audit_seconds * 1e3:.2f} | {r.rhs_auto} | "
+              f"{r.audit_rhs} | {r.seconds_all * 1e3:.2f} | {r.rhs_all} |", file=out)
+    dearer = runs[runs.audit_seconds > runs.seconds_auto]
+    print(f"\n{summary(t)}; the audit costs more wall time than the run in {len(dearer)} of {len(runs)}"
+          + (": " + ", ".join(f"{r.scene}/{r.model} ({r.audit_seconds * 1e3:.2f} > {r.seconds_auto * 1e3:.2f} ms)"
+                              for r in dearer.itertuples()) if len(dearer) else ""), file=out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="one case per kind of estimate")
     ap.add_argument("--json", help="write the rows here")
     ap.add_argument("--repeat", type=int, default=5,
                     help="time each audited run this many more times; its cost columns are the medians (default 5)")
+    ap.add_argument("--scenes", action="store_true",
+                    help="print the lab scenes' Markdown tables of benchmarks/README.md instead")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
     tic = time.perf_counter()
+    if args.scenes:
+        scene_tables(args.repeat)
+        print(f"({time.perf_counter() - tic:.0f} s)")
+        return 0
     rows = table(args.quick, args.repeat)
     print_table(rows)
     print(f"({time.perf_counter() - tic:.0f} s)")

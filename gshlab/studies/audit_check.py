@@ -92,9 +92,19 @@ def effect_rows(label: str, test: str, options: dict, off=None) -> list[dict]:
     return rows
 
 
-def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "karlsruhe", log=None):
+def median_seconds(make, repeat: int) -> dict:
+    """{seconds_auto, audit_seconds}: the medians over ``repeat`` runs made by ``make()`` (a fresh, audited result
+    each); a single run of a millisecond scatters by tens of per cent on a shared machine."""
+    runs = [make() for _ in range(repeat)]
+    return {"seconds_auto": float(np.median([r.stats.seconds for r in runs])),
+            "audit_seconds": float(np.median([r.stats.audit_seconds for r in runs]))}
+
+
+def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "karlsruhe", log=None,
+                repeat: int = 1):
     """The table of the module docstring (pandas.DataFrame, :data:`COLUMNS`): one row per scene, model and effect
-    left out (a model that left nothing out gets one row with effect empty, for its cost)."""
+    left out (a model that left nothing out gets one row with effect empty, for its cost). ``repeat`` > 1: the
+    seconds of the run, its audit and the run with every effect on are medians over that many runs."""
     import pandas as pd
 
     from ..materials import MATERIALS
@@ -113,6 +123,10 @@ def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "
             full = quiet_run(test, dict(opts, effects="all"))
             cost = {"seconds_all": full.stats.seconds, "rhs_all": full.stats.rhs_evals,
                     "effects_all": ",".join(sorted(full.model.effects_on))}
+            if repeat > 1:
+                cost.update(median_seconds(lambda: quiet_run(test, opts), repeat))
+                cost["seconds_all"] = median_seconds(lambda: quiet_run(test, dict(opts, effects="all")),
+                                                     repeat)["seconds_auto"]
             for r in mine:
                 r.update(cost)
             rows.extend(mine)
