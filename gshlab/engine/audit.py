@@ -34,9 +34,9 @@ is the yardstick: the audit's (``audit_rhs_evals``) is below it on every lab sce
 Where the linearisation cannot hold: near a flow surface (the mixed control's |b|_m → 1, gshlab.engine.control)
 an infinitesimal change of state changes the strain rate without bound, so a first-order perturbation says
 nothing; pieces whose off-run is within :data:`FLOW_MARGIN` of it carry δ and z through unchanged. Where the
-twin's own run would stop — its control finds no strain rate on the recorded path, or its state y + δ ⊕ z leaves
-one of its limits — the estimate stops too (the rerun's comparison is over the rows both runs have), and
-:func:`relative_contributions` says over how many rows it was made. Where one output
+twin's own run would stop — its state y + δ ⊕ z leaves one of its limits that the run itself is within — the
+estimate stops too (the rerun's comparison is over the rows both runs have), and :func:`relative_contributions`
+says over how many rows it was made. Where one output
 row interval spans more than a piece's change of state, the states between the rows are interpolated linearly,
 and the estimate is only as good as that interpolation.
 """
@@ -202,21 +202,26 @@ def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zb
 
 
 @kernel(inline=True)
-def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on, lim):
+def _stress_change(mid, par, flags_off, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on, lim):
     """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress); −1 where that state is beyond one of the
-    twin's limits (its run would have stopped before row k)."""
+    twin's limits that the run itself is within at row k (the twin's run would have stopped before row k; the
+    run's own last row at a limit counts for both)."""
     for i in range(Y.shape[1]):
         yon[i] = Y[k, i]
     for i in range(fb.size):
         yon[fb[i]] += delta[i]
     for i in range(nz):
         yon[7 + zidx[i]] = z[i]
-    for i in range(lim.size):
-        lim[i] = math.inf
-    dispatch.margins(mid, par, flags_on, yon[6], yon[7:], lim)
-    for i in range(lim.size):
-        if not lim[i] >= 0.0:
-            return -1.0
+    for i in range(lim.shape[1]):
+        lim[0, i] = math.inf
+    dispatch.margins(mid, par, flags_on, yon[6], yon[7:], lim[0])
+    for i in range(lim.shape[1]):
+        if not lim[0, i] >= 0.0:
+            for ii in range(lim.shape[1]):
+                lim[1, ii] = math.inf
+            dispatch.margins(mid, par, flags_off, Y[k, 6], Y[k, 7:], lim[1])
+            if lim[1, i] >= 0.0:
+                return -1.0
     dispatch.stress(mid, par, flags_on, yon[6], yon[7:], s_on)
     acc = 0.0
     for i in range(6):
@@ -364,9 +369,9 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     right-hand sides and the Jacobian are shared by all effects. ``fb``: the components of y that feed back (the
     void ratio and the model state the rate form reads), ``scale`` their sizes, ``blk`` and ``floor`` their blocks
     (:func:`_moved`); per effect j: ``zidx[j, :nz[j]]`` its own state (indices into q) with resolution scales
-    ``za``, ``zb``, and ``y0_on[j]`` the twin's start; ``lim`` a buffer for the twins' margins (as long as the
-    longest list of limits). out[j, k] = |σ_on − σ_k| at row k for k < upto[j] (in: the rows; out: fewer where the
-    twin's run would have stopped: its control found no strain rate, or its state left one of its limits)."""
+    ``za``, ``zb``, and ``y0_on[j]`` the twin's start; ``lim`` a buffer for the twin's and the model's margins
+    (2 × the longest list of limits). out[j, k] = |σ_on − σ_k| at row k for k < upto[j] (in: the rows; out: fewer
+    where the twin's run would have stopped: its state left one of its limits that the run itself is within)."""
     n, ny = Y.shape
     ne = flags_on.size
     nf = fb.size
@@ -423,8 +428,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         for i in range(nz[j]):
             z[j, i] = y0_on[j, 7 + zidx[j, i]]
             zbar[j, i] = z[j, i]
-        out[j, 0] = max(_stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], 0, yon,
-                                       s_on, lim), 0.0)
+        out[j, 0] = max(_stress_change(mid, par, flags_off, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j],
+                                       0, yon, s_on, lim), 0.0)
     H = np.empty((6, 6))
     lam = np.empty(6)
     s0 = np.empty(6)
@@ -533,8 +538,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 for i in range(6):
                     Dz[i] = Don[j, i] + gain * dD_prev[i]
                 prev = miss
-            if not good:  # the twin's control has no strain rate here: its run stops, and so does the estimate
-                upto[j] = min(upto[j], recorded + 1)
+            if not good:
                 continue
             for i in range(nz[j]):
                 z[j, i] = qz[zidx[j, i]]
@@ -618,7 +622,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                     recorded += 1
                     for j in range(ne):
                         if recorded < upto[j]:
-                            c = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
+                            c = _stress_change(mid, par, flags_off, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
                                                zbar[j] if ok else z[j], recorded, yon, s_on, lim)
                             if c < 0.0:
                                 upto[j] = recorded
@@ -652,8 +656,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         recorded += 1
         for j in range(ne):
             if recorded < upto[j]:
-                c = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], recorded, yon,
-                                   s_on, lim)
+                c = _stress_change(mid, par, flags_off, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j],
+                                   recorded, yon, s_on, lim)
                 if c < 0.0:
                     upto[j] = recorded
                 else:
@@ -706,7 +710,8 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, 
             np.array([p.twin.flags for _, p in twins], dtype=np.int64),
             np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
             np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64), sig, fb, scale, blk,
-            floor, zidx, nz, za, zb, np.array(starts), np.empty(max(1, max(len(p.twin.limits) for _, p in twins))),
+            floor, zidx, nz, za, zb, np.array(starts), np.empty((2, max(1, len(model.limits),
+                                                                       *(len(p.twin.limits) for _, p in twins)))),
             out, upto, np.zeros(COUNTERS) if stats is None else stats)
     if not is_compiled(perturbations):  # loading the kernel is the process's first-use cost, not the audit's
         tic = time.perf_counter()
