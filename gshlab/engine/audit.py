@@ -57,8 +57,8 @@ from .status import STATUS_OK
 
 #: a piece spans whole rows while the state moves by at most this fraction of its largest size over the run
 WINDOW = 0.2
-#: the full Jacobian is computed again when the state moved by this fraction since it was (or the strain rate turned
-#: by TURN, or the segment changed); in between it is corrected along δ at every piece
+#: the Jacobian is computed again when the state moved by this fraction since it was (or the strain rate turned by
+#: TURN, the segment changed, or OFF_SPAN and GROWTH below say so)
 JACOBIAN_AGE = 0.3
 TURN = 0.01  # 1 − cos of the angle between the strain rate and the one the Jacobian was taken at
 #: a piece advanced under an aged Jacobian is done again with a fresh one where a perturbation grew by more than this
@@ -230,24 +230,29 @@ def _stress_change(mid, par, flags_off, flags_on, Y, sig, fb, zidx, nz, delta, z
 
 
 @kernel(inline=True)
+def _project_out(V, m, w):
+    """w minus its components along the first m columns of V (orthonormal), in place (one Gram–Schmidt pass)."""
+    for jj in range(m):
+        dot = 0.0
+        for i in range(w.size):
+            dot += w[i] * V[i, jj]
+        for i in range(w.size):
+            w[i] -= dot * V[i, jj]
+
+
+@kernel(inline=True)
 def _off_span(V, m, v, scale, w):
     """How far v (scaled by ``scale``) lies outside the span of the first m columns of V (orthonormal): the size
     of its part off the span relative to its size (0 for v = 0)."""
-    nf = w.size
     size = 0.0
-    for i in range(nf):
+    for i in range(w.size):
         w[i] = v[i] / scale[i]
         size += w[i] * w[i]
     if size == 0.0:
         return 0.0
-    for jj in range(m):
-        dot = 0.0
-        for i in range(nf):
-            dot += w[i] * V[i, jj]
-        for i in range(nf):
-            w[i] -= dot * V[i, jj]
+    _project_out(V, m, w)
     left = 0.0
-    for i in range(nf):
+    for i in range(w.size):
         left += w[i] * w[i]
     return math.sqrt(left / size)
 
@@ -307,13 +312,8 @@ def _add_direction(V, m, w):
         size += w[i] * w[i]
     if size == 0.0 or m >= nf:
         return m
-    for rep in range(2):
-        for jj in range(m):
-            dot = 0.0
-            for i in range(nf):
-                dot += w[i] * V[i, jj]
-            for i in range(nf):
-                w[i] -= dot * V[i, jj]
+    _project_out(V, m, w)
+    _project_out(V, m, w)
     left = 0.0
     for i in range(nf):
         left += w[i] * w[i]

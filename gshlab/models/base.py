@@ -50,6 +50,7 @@ How to add a model
 from __future__ import annotations
 
 import math
+import threading
 from collections import namedtuple
 from dataclasses import dataclass
 from typing import Callable, ClassVar, Mapping, NamedTuple
@@ -335,13 +336,14 @@ class Model:
             return mine[self.label, effect]
         effects = frozenset(self.effects_with(effect))
         key = (type(self), self.label, tuple(self.params.items()), effects)
-        twin = _TWINS.pop(key, None)
-        if twin is None:
-            twin = type(self)(self.params, effects=sorted(effects))
-            twin.label = self.label
-        _TWINS[key] = twin  # the most recently used last
-        while len(_TWINS) > _TWINS_KEPT:
-            del _TWINS[next(iter(_TWINS))]
+        with _TWINS_LOCK:  # sweeps may run in threads
+            twin = _TWINS.pop(key, None)
+            if twin is None:
+                twin = type(self)(self.params, effects=sorted(effects))
+                twin.label = self.label
+            _TWINS[key] = twin  # the most recently used last
+            while len(_TWINS) > _TWINS_KEPT:
+                del _TWINS[next(iter(_TWINS))]
         mine[self.label, effect] = twin
         return twin
 
@@ -425,6 +427,7 @@ class AuditPlan:
 #: audit twins by (kind of model, label, parameters, effects), the least recently used dropped beyond _TWINS_KEPT
 _TWINS: dict = {}
 _TWINS_KEPT = 32
+_TWINS_LOCK = threading.Lock()
 
 
 def limit_state(lode_deg: float, p: float, ratio: float, flow: np.ndarray, normal: np.ndarray) -> dict:
