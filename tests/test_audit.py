@@ -79,7 +79,7 @@ def test_compare_triaxial_s_gsh_estimates_stay_within_bounds_of_the_rerun(effect
 
 def test_an_estimate_covers_the_rows_the_run_with_the_effect_would_have():
     """GSH on its default material (ham-river), drained: with ext_density_B the run reaches its flow surface at
-    row 54 of 101, and the twin's perturbed state leaves one of its limits from row 10; the estimate stops there,
+    row 54 of 101, and the twin's perturbed state leaves one of its limits at row 11; the estimate stops there,
     within bounds of the rerun (it was 8e3 against 0.11), and the JSON says how many rows it covers."""
     rows = {r["effect"]: r for r in effect_rows("gsh", "triaxial", {"model": "gsh"})}
     assert rows["ext_density_B"]["within_bounds"], rows["ext_density_B"]

@@ -34,9 +34,10 @@ is the yardstick: the audit's (``audit_rhs_evals``) is below it on every lab sce
 Where the linearisation cannot hold: near a flow surface (the mixed control's |b|_m → 1, gshlab.engine.control)
 an infinitesimal change of state changes the strain rate without bound, so a first-order perturbation says
 nothing; pieces whose off-run is within :data:`FLOW_MARGIN` of it carry δ and z through unchanged. Where the
-twin's own run would stop — its state y + δ ⊕ z leaves one of its limits that the run itself is within — the
-estimate stops too (the rerun's comparison is over the rows both runs have), and :func:`relative_contributions`
-says over how many rows it was made. Where one output
+twin's own run would stop — its state y + δ ⊕ z leaves one of its limits that the run itself is within (tested at
+each piece's last row, then row by row inside the piece with δ taken linearly between its ends) — the estimate
+stops too (the rerun's comparison is over the rows both runs have), and :func:`relative_contributions` says over
+how many rows it was made. Where one output
 row interval spans more than a piece's change of state, the states between the rows are interpolated linearly,
 and the estimate is only as good as that interpolation.
 """
@@ -202,16 +203,21 @@ def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zb
 
 
 @kernel(inline=True)
-def _stress_change(mid, par, flags_off, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on, lim):
-    """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress); −1 where that state is beyond one of the
-    twin's limits that the run itself is within at row k (the twin's run would have stopped before row k; the
-    run's own last row at a limit counts for both)."""
-    for i in range(Y.shape[1]):
-        yon[i] = Y[k, i]
-    for i in range(fb.size):
-        yon[fb[i]] += delta[i]
-    for i in range(nz):
-        yon[7 + zidx[i]] = z[i]
+def _stress_change(mid, par, flags_on, Y, sig, fb, zidx, nz, delta, z, k, yon, s_on):
+    """|σ_on(Y[k] + δ ⊕ z) − σ_k| at row k (σ_k the recorded stress)."""
+    _with(Y[k], fb, delta, zidx, nz, z, yon)
+    dispatch.stress(mid, par, flags_on, yon[6], yon[7:], s_on)
+    acc = 0.0
+    for i in range(6):
+        acc += (s_on[i] - sig[k, i]) ** 2
+    return math.sqrt(acc)
+
+
+@kernel(inline=True)
+def _beyond_limits(mid, par, flags_off, flags_on, Y, fb, zidx, nz, delta, z, k, yon, lim):
+    """Whether the twin's state Y[k] + δ ⊕ z is beyond one of its limits that the run itself is within at row k
+    (the twin's run would have stopped before row k; the run's own last row at a limit counts for both)."""
+    _with(Y[k], fb, delta, zidx, nz, z, yon)
     for i in range(lim.shape[1]):
         lim[0, i] = math.inf
     dispatch.margins(mid, par, flags_on, yon[6], yon[7:], lim[0])
@@ -221,12 +227,8 @@ def _stress_change(mid, par, flags_off, flags_on, Y, sig, fb, zidx, nz, delta, z
                 lim[1, ii] = math.inf
             dispatch.margins(mid, par, flags_off, Y[k, 6], Y[k, 7:], lim[1])
             if lim[1, i] >= 0.0:
-                return -1.0
-    dispatch.stress(mid, par, flags_on, yon[6], yon[7:], s_on)
-    acc = 0.0
-    for i in range(6):
-        acc += (s_on[i] - sig[k, i]) ** 2
-    return math.sqrt(acc)
+                return True
+    return False
 
 
 @kernel(inline=True)
@@ -371,7 +373,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     (:func:`_moved`); per effect j: ``zidx[j, :nz[j]]`` its own state (indices into q) with resolution scales
     ``za``, ``zb``, and ``y0_on[j]`` the twin's start; ``lim`` a buffer for the twin's and the model's margins
     (2 × the longest list of limits). out[j, k] = |σ_on − σ_k| at row k for k < upto[j] (in: the rows; out: fewer
-    where the twin's run would have stopped: its state left one of its limits that the run itself is within)."""
+    where the twin's run would have stopped: its state left one of its limits that the run itself is within,
+    :func:`_beyond_limits`)."""
     n, ny = Y.shape
     ne = flags_on.size
     nf = fb.size
@@ -428,8 +431,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         for i in range(nz[j]):
             z[j, i] = y0_on[j, 7 + zidx[j, i]]
             zbar[j, i] = z[j, i]
-        out[j, 0] = max(_stress_change(mid, par, flags_off, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j],
-                                       0, yon, s_on, lim), 0.0)
+        out[j, 0] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], 0, yon, s_on)
     H = np.empty((6, 6))
     lam = np.empty(6)
     s0 = np.empty(6)
@@ -622,12 +624,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                     recorded += 1
                     for j in range(ne):
                         if recorded < upto[j]:
-                            c = _stress_change(mid, par, flags_off, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
-                                               zbar[j] if ok else z[j], recorded, yon, s_on, lim)
-                            if c < 0.0:
-                                upto[j] = recorded
-                            else:
-                                out[j, recorded] = c
+                            out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j],
+                                                              delta[j], zbar[j] if ok else z[j], recorded, yon, s_on)
                 if kr + 1 < n and te >= t[kr]:
                     kr += 1
                 elif te >= b:
@@ -650,18 +648,31 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 for i in range(nf):
                     delta[j, i] = delta0[j, i]
             recorded = recorded0
+        for j in range(ne):  # the twin past one of its limits at the piece's last row: its run stopped in the piece,
+            zj = zbar[j] if ok else z[j]  # at the first of its rows past it (δ between the rows taken linearly)
+            if upto[j] == n and recorded > recorded0 and _beyond_limits(
+                    mid, par, flags_off, flags_on[j], Y, fb, zidx[j], nz[j], delta[j], zj, recorded, yon, lim):
+                for kk in range(recorded0 + 1, recorded + 1):
+                    w = (t[kk] - a) / (b - a) if b > a else 1.0
+                    for i in range(nf):
+                        rv[i] = delta0[j, i] + w * (delta[j, i] - delta0[j, i])
+                    if upto[j] == n and _beyond_limits(mid, par, flags_off, flags_on[j], Y, fb, zidx[j], nz[j], rv,
+                                                       zj, kk, yon, lim):
+                        upto[j] = kk
+                    if upto[j] <= kk:
+                        out[j, kk] = 0.0
         a = b
         k = _row_after(t, a, k)
     while recorded + 1 < n:
         recorded += 1
         for j in range(ne):
             if recorded < upto[j]:
-                c = _stress_change(mid, par, flags_off, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j],
-                                   recorded, yon, s_on, lim)
-                if c < 0.0:
+                if _beyond_limits(mid, par, flags_off, flags_on[j], Y, fb, zidx[j], nz[j], delta[j], z[j], recorded,
+                                  yon, lim):
                     upto[j] = recorded
                 else:
-                    out[j, recorded] = c
+                    out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
+                                                      z[j], recorded, yon, s_on)
 
 
 def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, rows=None) -> dict:
