@@ -87,6 +87,9 @@ def test_an_estimate_covers_the_rows_the_run_with_the_effect_would_have():
     run = df.attrs["gshlab"]["runs"][0]
     assert 0 < run["dropped_rows"]["ext_density_B"] < len(df)
     assert set(run["dropped_rows"]) <= set(run["dropped"])
+    rows = run["dropped_rows"]["ext_density_B"]
+    assert any("'ext_density_B' changes the stress path by about" in w and f"over its first {rows} rows" in w
+               for w in df.attrs["gshlab"]["warnings"])  # the warning says over how many rows, too
 
 
 def test_within_bounds_is_two_sided():

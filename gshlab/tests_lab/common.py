@@ -515,9 +515,11 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     for eff, v in res.dropped.items():
         limit = max(res.tol, allowance(scene, eff))
         if v > limit:
+            over = (f" over its first {res.dropped_rows[eff]} rows (there the run with it would leave one of its "
+                    "limits)" if eff in res.dropped_rows else "")
             res.warnings.append(
-                f"{model.label}: leaving out '{eff}' changes the stress path by about {v:.2g} (relative), more than "
-                f"the {limit:.2g} accepted here; "
+                f"{model.label}: leaving out '{eff}' changes the stress path by about {v:.2g} (relative){over}, more "
+                f"than the {limit:.2g} accepted here; "
                 f"{rerun_hint(eff, values.get('_source', 'api'), scene, model.label, values)}")
             print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
 
