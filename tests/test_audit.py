@@ -68,9 +68,10 @@ def _compare_triaxial(**options):
 
 @pytest.mark.parametrize("effect", ["tg_dynamic", "ext_density_B"])
 def test_compare_triaxial_s_gsh_estimates_stay_within_bounds_of_the_rerun(effect):
-    """Found by the golden outputs: on this path one piece spans the long segment's 95 rows, where the Jacobian
-    taken earlier made δ grow without bound (estimates of 3e20 and 2e15 against reruns of 2e-3 and 5e-2). A piece
-    whose δ grows under an aged Jacobian is now done again with a fresh one."""
+    """Found by the golden outputs (estimates of 3e20 and 2e15 against reruns of 2e-3 and 5e-2): on this path one
+    piece spans the long segment's 95 rows, where the Jacobian taken earlier made δ grow without bound, and the
+    estimate went on past the rows the twin's run has. A piece whose δ grows under an aged Jacobian is now done
+    again with a fresh one, and the estimate stops where the twin leaves its limits."""
     off = _compare_triaxial()
     on = _compare_triaxial(effects=f"auto,{effect}")
     rerun = path_change(off, on)
@@ -81,14 +82,13 @@ def test_an_estimate_covers_the_rows_the_run_with_the_effect_would_have():
     """GSH on its default material (ham-river), drained: with ext_density_B the run reaches its flow surface at
     row 54 of 101, and the twin's perturbed state leaves one of its limits at row 11; the estimate stops there,
     within bounds of the rerun (it was 8e3 against 0.11), and the JSON says how many rows it covers."""
-    rows = {r["effect"]: r for r in effect_rows("gsh", "triaxial", {"model": "gsh"})}
-    assert rows["ext_density_B"]["within_bounds"], rows["ext_density_B"]
+    checked = {r["effect"]: r for r in effect_rows("gsh", "triaxial", {"model": "gsh"})}["ext_density_B"]
+    assert checked["within_bounds"], checked
     df = gshlab.triaxial(model="gsh")
     run = df.attrs["gshlab"]["runs"][0]
-    assert 0 < run["dropped_rows"]["ext_density_B"] < len(df)
-    assert set(run["dropped_rows"]) <= set(run["dropped"])
-    rows = run["dropped_rows"]["ext_density_B"]
-    assert any("'ext_density_B' changes the stress path by about" in w and f"over its first {rows} rows" in w
+    covered = run["dropped_rows"]["ext_density_B"]
+    assert 0 < covered < len(df) and set(run["dropped_rows"]) <= set(run["dropped"])
+    assert any("'ext_density_B' changes the stress path by about" in w and f"over its first {covered} rows" in w
                for w in df.attrs["gshlab"]["warnings"])  # the warning says over how many rows, too
 
 
