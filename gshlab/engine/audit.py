@@ -410,7 +410,6 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     moving = np.zeros(ne, dtype=np.bool_)
     mJ = 0
     delta0 = np.zeros((ne, nf))
-    upto0 = np.zeros(ne, dtype=np.int64)
     rv = np.empty(nf)
     zeros = np.zeros(nf)
     s_on = np.empty(6)
@@ -568,7 +567,6 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                                  or _off_span(Vw, mJ, frc[j], scale, wv) > OFF_SPAN)
         recorded0 = recorded
         for j in range(ne):
-            upto0[j] = upto[j]
             for i in range(nf):
                 delta0[j, i] = delta[j, i]
         for attempt in range(2):  # the second with a fresh Jacobian, where a δ grew under the aged one
@@ -640,11 +638,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
             if not grew:
                 break
             stats[REDONE] += 1.0
-            fresh = True
+            fresh = True  # δ back to the piece's start; its rows are recorded again (upto changes only below)
             for j in range(ne):
-                for kk in range(recorded0 + 1, recorded + 1):
-                    out[j, kk] = 0.0
-                upto[j] = upto0[j]
                 for i in range(nf):
                     delta[j, i] = delta0[j, i]
             recorded = recorded0

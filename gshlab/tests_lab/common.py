@@ -490,7 +490,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
         return
     reached = max(int(res.segment[n - 1]), 0) + 1  # segments are run in order: the first ones
     spin = bool(np.any(res.controls[3][:reached]))
-    dropped, twins = {}, {}
+    dropped, rows, twins = {}, {}, {}
     for eff in off:
         plan = model.audit_plan(eff, spin)
         if plan is None:
@@ -503,11 +503,10 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
             twins[eff] = plan
     if twins:  # a twin that refuses this start (a void ratio outside its bounds) gets no estimate
         counts = np.zeros(COUNTERS)
-        res.dropped_rows = {}
-        dropped.update(relative_contributions(res, n, twins, model.audit_feedback(), counts, res.dropped_rows))
+        dropped.update(relative_contributions(res, n, twins, model.audit_feedback(), counts, rows))
         res.stats.audit_rhs_evals = int(counts[RHS])
-    dropped = {eff: dropped[eff] for eff in off if eff in dropped}
-    res.dropped = dropped
+    res.dropped = {eff: dropped[eff] for eff in off if eff in dropped}
+    res.dropped_rows = rows
     res.stats.audit_seconds = time.perf_counter() - tic - (res.stats.compile_seconds - loading)
     if not auto:
         return  # the user chose the effects: report what was left out, do not warn
