@@ -424,6 +424,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     zprev = np.empty(zmax)
     rate0 = np.empty(zmax)
     zb_tmp = np.empty(zmax)
+    held = np.empty((16, ne, nf))  # δ at the rows of a piece under an aged Jacobian (it may be done again)
     for j in range(ne):
         for i in range(nf):
             delta[j, i] = y0_on[j, fb[i]] - Y[0, fb[i]]
@@ -570,6 +571,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
             for i in range(nf):
                 delta0[j, i] = delta[j, i]
         for attempt in range(2):  # the second with a fresh Jacobian, where a δ grew under the aged one
+            defer = any_moving and not fresh  # ... so the rows wait for the growth test
             if any_moving and fresh:  # J = ∂F_off/∂y by forward differences along the perturbations' directions
                 mJ = _jacobian(cp_off, y, D, f0, V0, m0, frc, delta, moving, scale, fb, Vw, wv, yp, Dc, fp, work, JV,
                                J)
@@ -620,6 +622,13 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 tau = te
                 while recorded + 1 < n and t[recorded + 1] <= tau:
                     recorded += 1
+                    if defer:  # the perturbations at the rows, evaluated once this attempt stands
+                        if recorded - recorded0 > held.shape[0]:
+                            grown = np.empty((2 * held.shape[0], ne, nf))
+                            grown[:held.shape[0]] = held
+                            held = grown
+                        held[recorded - recorded0 - 1] = delta
+                        continue
                     for j in range(ne):
                         if recorded < upto[j]:
                             out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j],
@@ -643,6 +652,13 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 for i in range(nf):
                     delta[j, i] = delta0[j, i]
             recorded = recorded0
+        if defer:
+            for kk in range(recorded0 + 1, recorded + 1):
+                for j in range(ne):
+                    if kk < upto[j]:
+                        out[j, kk] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j],
+                                                    held[kk - recorded0 - 1, j], zbar[j] if ok else z[j], kk, yon,
+                                                    s_on)
         for j in range(ne):  # the twin past one of its limits at the piece's last row: its run stopped in the piece,
             zj = zbar[j] if ok else z[j]  # at the first of its rows past it (δ between the rows taken linearly)
             if upto[j] == n and recorded > recorded0 and _beyond_limits(

@@ -117,39 +117,35 @@ _DELTA_ABS_FLOOR = 1e-30
 
 
 # ---------------------------------------------------------------------------------------------- elastic kernels
-@kernel
-def k_invariants(u, u_dev):
-    """Fill u_dev = u⁰; return (Δ, Δ floored for the energy, u_s). Δ = −tr u (GSH convention)."""
+@kernel(inline=True)
+def k_shear(u):
+    """(tr u / 3, Δ, Δ floored for the energy, u_s) without storing u⁰ = u − (tr u / 3) I. Δ = −tr u (GSH
+    convention)."""
     m = (u[0] + u[1] + u[2]) / 3.0
-    for i in range(6):
-        u_dev[i] = u[i]
-    for i in range(3):
-        u_dev[i] -= m
     us = 0.0
     for i in range(6):
-        us += u_dev[i] * u_dev[i]
+        d = u[i] - m if i < 3 else u[i]
+        us += d * d
     us = math.sqrt(us)
     delta = -3.0 * m
-    return delta, max(delta, _DELTA_REL_FLOOR * us, _DELTA_ABS_FLOOR), us
+    return m, delta, max(delta, _DELTA_REL_FLOOR * us, _DELTA_ABS_FLOOR), us
 
 
 @kernel
 def k_energy(u, A, B):
     """w = sqrt(Δ)(2/5 B Δ² + A u_s²) [seed Eq 7, PHYSICS §G1] (kPa when A, B are)."""
-    u_dev = np.empty(6)
-    _, d, us = k_invariants(u, u_dev)
+    _, _, d, us = k_shear(u)
     return math.sqrt(d) * (0.4 * B * d * d + A * us * us)
 
 
-@kernel
+@kernel(inline=True)
 def k_elastic_stress(u, A, B, out):
     """π = −∂w/∂u = sqrt(Δ)(B Δ I − 2A u⁰) + A u_s²/(2 sqrt(Δ)) I, compression positive [seed Eq 8, §G1]."""
-    u_dev = np.empty(6)
-    _, d, us = k_invariants(u, u_dev)
+    m, _, d, us = k_shear(u)
     sd = math.sqrt(d)
     iso = B * d * sd + A * us * us / (2.0 * sd)
     for i in range(6):
-        out[i] = -2.0 * A * sd * u_dev[i]
+        out[i] = -2.0 * A * sd * (u[i] - m if i < 3 else u[i])
     for i in range(3):
         out[i] += iso
 
@@ -160,8 +156,7 @@ def k_stiffness(u, A, B, out):
 
     M = sqrt(Δ)[(A u_s²/(4Δ²) + 4A/3 − 3B/2) I⊗I − 2A 1 + A (u⊗I + I⊗u)/Δ], u the full elastic strain.
     """
-    u_dev = np.empty(6)
-    _, d, us = k_invariants(u, u_dev)
+    _, _, d, us = k_shear(u)
     sd = math.sqrt(d)
     c0 = A * us * us / (4.0 * d * d) + 4.0 * A / 3.0 - 1.5 * B
     for a in range(6):
@@ -177,7 +172,7 @@ def k_stiffness(u, A, B, out):
             out[b, a] += sd * A * u[a] / d
 
 
-@kernel
+@kernel(inline=True)
 def k_kj_factor(e):
     """(A/A0, d ln A/de) of the seed's void-ratio law (PHYSICS §G4), guarded to stay finite for any e."""
     g = KJ_E_MAX - e
@@ -185,7 +180,7 @@ def k_kj_factor(e):
     return g * g / (KJ_F_REF * one), -2.0 * g / max(g * g, 1e-24) - 1.0 / one
 
 
-@kernel
+@kernel(inline=True)
 def k_packing_factor(e, e_loose, e_close):
     """(B/B0, d ln B/de) of the [unverified] packing law ((ρ − ρ_ℓ)/(ρ_cp − ρ))^0.15, ρ ∝ 1/(1+e) (PHYSICS §G6).
 
@@ -228,7 +223,7 @@ def k_min_principal(s):
 
 
 # ---------------------------------------------------------------------------------------------- model kernels
-@kernel
+@kernel(inline=True)
 def _stiffness_law(par, flags, e, q):
     """(A, B, d ln A/de) in kPa for the active void-ratio law, at e (density on) or at the frozen e_s (off)."""
     es = e if (flags & _F_DENSITY) != 0 else q[_ES]
@@ -240,48 +235,55 @@ def _stiffness_law(par, flags, e, q):
     return A, par[GSH_PAR.xi] * A, dlnf
 
 
-@kernel
-def _stress_tangent(par, flags, A, B, u, sig, N, want_N):
-    """σ = (1−α)π(u) [− α1 (tr π) u⁰ with ext_alpha1]; if want_N also N = ∂σ/∂u."""
+@kernel(inline=True)
+def _stress(par, flags, A, B, u, sig):
+    """σ = (1−α)π(u) [− α1 (tr π) u⁰ with ext_alpha1]; returns tr π."""
+    k_elastic_stress(u, A, B, sig)  # π, scaled below
+    tr_pi = sig[0] + sig[1] + sig[2]
     a = 1.0 - par[GSH_PAR.alpha]
-    pi = np.empty(6)
-    k_elastic_stress(u, A, B, pi)
     for i in range(6):
-        sig[i] = a * pi[i]
-    alpha1 = (flags & _F_ALPHA1) != 0
-    u_dev = np.empty(6)
-    tr_pi = pi[0] + pi[1] + pi[2]
-    if alpha1:
-        k_invariants(u, u_dev)
+        sig[i] = a * sig[i]
+    if (flags & _F_ALPHA1) != 0:
+        m = (u[0] + u[1] + u[2]) / 3.0
         for i in range(6):
-            sig[i] -= par[GSH_PAR.alpha1] * tr_pi * u_dev[i]
-    if not want_N:
-        return
-    M = np.empty((6, 6))
-    k_stiffness(u, A, B, M)
-    for i in range(6):
-        for j in range(6):
-            N[i, j] = a * M[i, j]
-    if alpha1:
-        for j in range(6):
-            col = M[0, j] + M[1, j] + M[2, j]  # ∂ tr π/∂u_j
-            for i in range(6):
-                N[i, j] -= par[GSH_PAR.alpha1] * u_dev[i] * col
-        for i in range(6):
-            N[i, i] -= par[GSH_PAR.alpha1] * tr_pi
-        for i in range(3):
-            for j in range(3):
-                N[i, j] += par[GSH_PAR.alpha1] * tr_pi / 3.0
+            sig[i] -= par[GSH_PAR.alpha1] * tr_pi * (u[i] - m if i < 3 else u[i])
+    return tr_pi
 
 
 @kernel
-def _relaxation_direction(par, u, out):
-    """r = −(λ u⁰ + λ1 (tr u) I): u̇ ∋ T_g r (PHYSICS §G5)."""
+def _tangent(par, flags, A, B, u, tr_pi, N):
+    """N = ∂σ/∂u of :func:`_stress` (tr_pi = tr π, which it returns)."""
+    a = 1.0 - par[GSH_PAR.alpha]
+    k_stiffness(u, A, B, N)  # M = ∂π/∂u, scaled below
+    if (flags & _F_ALPHA1) == 0:
+        for i in range(6):
+            for j in range(6):
+                N[i, j] = a * N[i, j]
+        return
     m = (u[0] + u[1] + u[2]) / 3.0
+    for j in range(6):
+        col = N[0, j] + N[1, j] + N[2, j]  # ∂ tr π/∂u_j
+        for i in range(6):
+            N[i, j] = a * N[i, j] - par[GSH_PAR.alpha1] * (u[i] - m if i < 3 else u[i]) * col
     for i in range(6):
-        out[i] = -par[GSH_PAR.lam] * u[i]
+        N[i, i] -= par[GSH_PAR.alpha1] * tr_pi
     for i in range(3):
-        out[i] += par[GSH_PAR.lam] * m - 3.0 * par[GSH_PAR.lam1] * m
+        for j in range(3):
+            N[i, j] += par[GSH_PAR.alpha1] * tr_pi / 3.0
+
+
+def _stress_tangent(par, flags, A, B, u, sig, N):
+    """σ and N = ∂σ/∂u (Python level: the start state's Newton solve)."""
+    _tangent(par, flags, A, B, u, _stress(par, flags, A, B, u, sig), N)
+
+
+@kernel(inline=True)
+def _relaxation_direction(par, u, m, i):
+    """Component i of r = −(λ u⁰ + λ1 (tr u) I), m = tr u / 3: u̇ ∋ T_g r (PHYSICS §G5)."""
+    r = -par[GSH_PAR.lam] * u[i]
+    if i < 3:
+        r += par[GSH_PAR.lam] * m - 3.0 * par[GSH_PAR.lam1] * m
+    return r
 
 
 @kernel
@@ -291,10 +293,9 @@ def _elastic_strain_rate(par, flags, u, T, D, W, out):
     for i in range(6):
         out[i] = -a * D[i]
     if (flags & _F_RELAX) != 0:
-        r = np.empty(6)
-        _relaxation_direction(par, u, r)
+        m = (u[0] + u[1] + u[2]) / 3.0
         for i in range(6):
-            out[i] += T * r[i]
+            out[i] += T * _relaxation_direction(par, u, m, i)
     if (flags & _F_ALPHA1) != 0:
         trD = D[0] + D[1] + D[2]
         ud = -trD * (u[0] + u[1] + u[2]) / 3.0  # u⁰:D = u:D − (tr u)(tr D)/3
@@ -312,7 +313,7 @@ def _elastic_strain_rate(par, flags, u, T, D, W, out):
             out[i] += tmp[i]
 
 
-@kernel
+@kernel(inline=True)
 def _granular_temperature(par, flags, q, D):
     """T_g that drives the relaxation: the state (dynamic mode, floored at 0) or c|D|_ε (stationary)."""
     if (flags & _F_TGDYN) != 0:
@@ -323,8 +324,7 @@ def _granular_temperature(par, flags, q, D):
 @kernel
 def stress(mid, par, flags, e, q, out):
     A, B, _ = _stiffness_law(par, flags, e, q)
-    N = np.empty((1, 1))
-    _stress_tangent(par, flags, A, B, q[0:6], out, N, False)
+    _stress(par, flags, A, B, q[0:6], out)
 
 
 @kernel
@@ -350,17 +350,16 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
     A, B, dlnf = _stiffness_law(par, flags, e, q)
     sig = np.empty(6)
     N = np.empty((6, 6))
-    _stress_tangent(par, flags, A, B, u, sig, N, True)
+    _tangent(par, flags, A, B, u, _stress(par, flags, A, B, u, sig), N)
     a = 1.0 - par[GSH_PAR.alpha]
     J = np.zeros((6, 6))
     for i in range(6):
         J[i, i] = -a
     if (flags & _F_ALPHA1) != 0:
-        u_dev = np.empty(6)
-        k_invariants(u, u_dev)
+        m = (u[0] + u[1] + u[2]) / 3.0
         for i in range(3):
             for j in range(6):
-                J[i, j] += par[GSH_PAR.alpha1] * u_dev[j]
+                J[i, j] += par[GSH_PAR.alpha1] * (u[j] - m if j < 3 else u[j])
     s_u = np.zeros(6)
     if (flags & _F_CONV) != 0:
         ej = np.zeros(6)
@@ -385,7 +384,9 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
                 H[i, j] += k * sig[i]
     r = np.zeros(6)
     if (flags & _F_RELAX) != 0:
-        _relaxation_direction(par, u, r)
+        m = (u[0] + u[1] + u[2]) / 3.0
+        for i in range(6):
+            r[i] = _relaxation_direction(par, u, m, i)
     T = 0.0
     if (flags & _F_RELAX) != 0 and (flags & _F_TGDYN) != 0:
         T = max(q[_TG], 0.0)
@@ -405,16 +406,14 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
 def margins(mid, par, flags, e, q, out):
     """delta, stability, tension, void_ratio (see GSH.limits)."""
     u = q[0:6]
-    u_dev = np.empty(6)
-    delta, _, us = k_invariants(u, u_dev)
+    _, delta, _, us = k_shear(u)
     A, B, _ = _stiffness_law(par, flags, e, q)
     out[0] = delta * (max(B, 0.0) / P_ATM) ** (2.0 / 3.0)
     two_xi_d2 = 2.0 * par[GSH_PAR.xi] * delta * delta
     den = two_xi_d2 + us * us
     out[1] = (two_xi_d2 - us * us) / den if den > 0.0 else 1.0
     sig = np.empty(6)
-    N = np.empty((1, 1))
-    _stress_tangent(par, flags, A, B, u, sig, N, False)
+    _stress(par, flags, A, B, u, sig)
     nrm = 0.0
     for i in range(6):
         nrm += sig[i] * sig[i]
@@ -757,7 +756,7 @@ class GSH(Model):
         s = np.empty(6)
         for _ in range(maxit):
             A, B, _ = _stiffness_law(self.param_array, self.flags, e, q)
-            _stress_tangent(self.param_array, self.flags, A, B, q[:6], s, N, True)
+            _stress_tangent(self.param_array, self.flags, A, B, q[:6], s, N)
             r = s - sig
             if np.linalg.norm(r) <= tol * np.linalg.norm(sig):
                 return
@@ -777,7 +776,7 @@ class GSH(Model):
         q = self.initial_state(axisym(sig_v, sig_h), e)
         A, B, _ = _stiffness_law(self.param_array, self.flags, float(e), q)
         N = np.empty((6, 6))
-        _stress_tangent(self.param_array, self.flags, A, B, q[:6], np.empty(6), N, True)
+        _stress_tangent(self.param_array, self.flags, A, B, q[:6], np.empty(6), N)
         return moduli_from_stiffness(-(1.0 - self.params["alpha"]) * N)
 
     def limit_surface(self, p: float, lode_deg: float, e: float) -> dict:
