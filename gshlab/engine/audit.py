@@ -140,7 +140,7 @@ def _resolution(a, b, nD, z):
 def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zbar, qd, sd, qp, qdp, zprev, rate0,
                           z0):
     """Integrate the effect's state q[zidx] over at most T at the fixed strain rate D with the twin's state rates:
-    exponential Euler per component (the diagonal of ∂ż/∂z by a difference at the start, then from the secant of
+    exponential Euler per component (∂ż_i/∂z_i from a secant: at the start by one difference along ż, then over
     the last sub-step), sub-steps that move a component by at most EFFECT_STEP of its scale (:func:`_resolution`),
     stopping once one moved by EFFECT_PIECE of it (not before tmin). Returns the time advanced; zbar gets the mean
     of the state over it."""
@@ -163,17 +163,21 @@ def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zb
             sc = _resolution(za[i], zb[i], nD, q[j])
             if abs(qd[j]) * dt > EFFECT_STEP * sc:
                 dt = EFFECT_STEP * sc / abs(qd[j])
-        if steps == 1:  # ∂ż/∂z of each component by a difference, then from the secant of the last sub-step
+        if steps == 1:  # the first secant: a difference along ż (scaled; every component where ż = 0)
+            vmax = 0.0
+            for i in range(nz):
+                j = zidx[i]
+                vmax = max(vmax, abs(qd[j]) / _resolution(za[i], zb[i], nD, q[j]))
             for i in range(qp.size):
                 qp[i] = q[i]
             for i in range(nz):
                 j = zidx[i]
-                step = 1e-7 * _resolution(za[i], zb[i], nD, q[j])
-                qp[j] = q[j] + step
-                dispatch.state_rates(mid, par, flags, e, qp, D, W, sd, qdp)
-                qp[j] = q[j]
-                zprev[i] = q[j] + step
-                rate0[i] = qdp[j]
+                sc = _resolution(za[i], zb[i], nD, q[j])
+                qp[j] = q[j] + 1e-7 * sc * (qd[j] / (sc * vmax) if vmax > 0.0 else 1.0)
+                zprev[i] = qp[j]
+            dispatch.state_rates(mid, par, flags, e, qp, D, W, sd, qdp)
+            for i in range(nz):
+                rate0[i] = qdp[zidx[i]]
         for i in range(nz):
             j = zidx[i]
             jac = (qd[j] - rate0[i]) / (q[j] - zprev[i]) if q[j] != zprev[i] else 0.0
@@ -363,23 +367,28 @@ def _directions(V0, m0, frc, delta, moving, scale, Vw, w):
     return m
 
 @kernel
-def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, scale, blk,
-                  floor, zidx, nz, za, zb, y0_on, lim, out, upto, stats):
+def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, blk,
+                  declared, zidx, nz, za, zb, y0_on, nlim, upto, est, stats):
     """The first-order perturbations of the recorded rows ``Y`` (times ``t``, the segment of each row ``rowseg``,
     the recorded stresses ``sig``; the segments' controls ``S``, ``E``, ``xdot``, ``spin`` stacked) by switching
     the model's effect flags from ``flags_off`` to each ``flags_on[j]`` (module docstring); the pieces, the run's own
     right-hand sides and the Jacobian are shared by all effects. ``fb``: the components of y that feed back (the
-    void ratio and the model state the rate form reads), ``scale`` their sizes, ``blk`` and ``floor`` their blocks
-    (:func:`_moved`); per effect j: ``zidx[j, :nz[j]]`` its own state (indices into q) with resolution scales
-    ``za``, ``zb``, and ``y0_on[j]`` the twin's start; ``lim`` a buffer for the twin's and the model's margins
-    (2 × the longest list of limits). out[j, k] = |σ_on − σ_k| at row k for k < upto[j] (in: the rows; out: fewer
-    where the twin's run would have stopped: its state left one of its limits that the run itself is within,
-    :func:`_beyond_limits`)."""
+    void ratio and the model state the rate form reads), ``blk`` their blocks and ``declared`` the blocks' declared
+    sizes (:func:`_block_scales`); per effect j: ``zidx[j, :nz[j]]`` its own state (indices into q) with resolution
+    scales ``za``, ``zb``, and ``y0_on[j]`` the twin's start; ``nlim`` the longest list of limits (the twins' and
+    the model's). upto[j]: in, the rows; out, fewer where the twin's run would have stopped (its state left one of
+    its limits that the run itself is within, :func:`_beyond_limits`). est[j] = max_k |σ_on − σ_k| / max_k |σ_k|
+    over the rows k < upto[j]."""
     n, ny = Y.shape
     ne = flags_on.size
     nf = fb.size
     nq = ny - 7
     zmax = zidx.shape[1]
+    scale = np.empty(nf)
+    floor = np.empty(blk.size - 1)
+    _block_scales(Y, fb, blk, declared, scale, floor)
+    out = np.zeros((ne, n))  # |σ_on − σ_k| at row k
+    lim = np.empty((2, nlim))  # the twin's and the model's margins
     work = make_work(nq)
     y = np.empty(ny)
     ya = np.empty(ny)
@@ -684,6 +693,36 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 else:
                     out[j, recorded] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j],
                                                       z[j], recorded, yon, s_on)
+    for j in range(ne):  # over the rows the twin's run would have: its largest stress too
+        top = 0.0
+        for k in range(max(upto[j], 1)):
+            acc = 0.0
+            for i in range(6):
+                acc += sig[k, i] * sig[k, i]
+            top = max(top, math.sqrt(acc))
+        big = 0.0
+        for k in range(n):
+            big = max(big, out[j, k])
+        est[j] = big / top if top > 0.0 else 0.0
+
+
+@kernel
+def _block_scales(Y, fb, blk, declared, scale, floor):
+    """The fed-back components' sizes over the run (``scale``; the void ratio's, block 0, is 1; a model variable's
+    the largest norm of its block over the rows, at least its ``declared`` size) and the blocks' floors of
+    :func:`_moved` (a tenth of their size; 1 for the void ratio)."""
+    scale[0] = 1.0
+    floor[0] = 1.0
+    for b in range(1, blk.size - 1):
+        size = max(declared[b], 1e-300)
+        for k in range(Y.shape[0]):
+            acc = 0.0
+            for i in range(blk[b], blk[b + 1]):
+                acc += Y[k, fb[i]] * Y[k, fb[i]]
+            size = max(size, math.sqrt(acc))
+        for i in range(blk[b], blk[b + 1]):
+            scale[i] = size
+        floor[b] = 0.1 * size
 
 
 def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, rows=None) -> dict:
@@ -721,50 +760,39 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, 
         za[j, :nz[j]] = [r[0] for r in p.resolution]
         zb[j, :nz[j]] = [r[1] for r in p.resolution]
     Y = np.ascontiguousarray(res.y[:n])
-    sig = np.ascontiguousarray(res.stress[:n])
     q_fb = tuple(range(model.nq)) if feedback is None else tuple(feedback)
-    fb = np.array((6,) + tuple(7 + i for i in q_fb), dtype=np.int64)
-    scale, blk, floor = _scales(model, Y, q_fb)
+    fb, blk, declared = _blocks(model, q_fb)
     S, E, xdot, spin = res.controls
-    out = np.zeros((ne, n))
     upto = np.full(ne, n, dtype=np.int64)
+    est = np.zeros(ne)
     args = (int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise),
             np.array([p.twin.flags for _, p in twins], dtype=np.int64),
             np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
-            np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64), sig, fb, scale, blk,
-            floor, zidx, nz, za, zb, np.array(starts), np.empty((2, max(1, len(model.limits),
-                                                                       *(len(p.twin.limits) for _, p in twins)))),
-            out, upto, np.zeros(COUNTERS) if stats is None else stats)
+            np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64),
+            np.ascontiguousarray(res.stress[:n]), fb, blk, declared, zidx, nz, za, zb, np.array(starts),
+            max(1, len(model.limits), *(len(p.twin.limits) for _, p in twins)), upto, est,
+            np.zeros(COUNTERS) if stats is None else stats)
     if not is_compiled(perturbations):  # loading the kernel is the process's first-use cost, not the audit's
         tic = time.perf_counter()
         compile_for(perturbations, args)
         res.stats.compile_seconds += time.perf_counter() - tic
     perturbations(*args)
-    size = np.sqrt((sig * sig).sum(axis=1))
-    est = {}
-    for j, (eff, _) in enumerate(twins):  # over the rows the twin's run would have: its largest stress too
-        top = float(size[:max(int(upto[j]), 1)].max())
-        est[eff] = float(out[j].max()) / top if top > 0.0 else 0.0
-        if rows is not None and upto[j] < n:
-            rows[eff] = int(upto[j])
-    return est
+    if rows is not None:
+        rows.update({eff: int(upto[j]) for j, (eff, _) in enumerate(twins) if upto[j] < n})
+    return {eff: float(est[j]) for j, (eff, _) in enumerate(twins)}
 
 
-def _scales(model, Y, q_fb) -> tuple:
-    """The fed-back components' sizes over the run (the void ratio's 1; a model variable's the largest norm of its
-    block over the rows, at least the variable's declared scale), the blocks' starts within them and the blocks'
-    floors of :func:`_moved` (a tenth of their largest size; 1 for the void ratio)."""
-    scale, starts, floor = [1.0], [0, 1], [1.0]
+def _blocks(model, q_fb) -> tuple:
+    """The fed-back components (indices into y: the void ratio, then ``q_fb`` into q), their blocks' starts within
+    them (the void ratio's, then one per model variable with components there) and each block's declared size (a
+    variable's ``scale`` where finite, else 0; see :func:`_block_scales`)."""
+    fb, starts, declared = [6], [0, 1], [1.0]
     start = 0
     for v in model.internal:
-        mine = [i for i in range(start, start + v.size) if i in q_fb]
+        mine = [7 + i for i in range(start, start + v.size) if i in q_fb]
         if mine:
-            block = Y[:, [7 + i for i in mine]]
-            size = max(float(np.sqrt((block * block).sum(axis=1)).max()), v.scale if math.isfinite(v.scale) else 0.0,
-                       1e-300)
-            scale.extend([size] * len(mine))
+            fb.extend(mine)
             starts.append(starts[-1] + len(mine))
-            floor.append(0.1 * size)
+            declared.append(v.scale if math.isfinite(v.scale) else 0.0)
         start += v.size
-    return np.array(scale), np.array(starts, dtype=np.int64), np.array(floor)
-
+    return np.array(fb, dtype=np.int64), np.array(starts, dtype=np.int64), np.array(declared)

@@ -473,7 +473,9 @@ def _compressive_mean_and_deviator(sig) -> tuple[float, np.ndarray]:
     P = (sig[0] + sig[1] + sig[2]) / 3.0
     if not P > 0.0:
         raise InputError(f"GSH needs a compressive mean stress, got p = {P:g} kPa")
-    return P, dev_of(sig)
+    dev = sig.copy()
+    dev[:3] -= P
+    return P, dev
 
 
 def elastic_strain_from_stress(pi, A: float, B: float, branch: str = "stable") -> np.ndarray:
@@ -483,7 +485,7 @@ def elastic_strain_from_stress(pi, A: float, B: float, branch: str = "stable") -
     the + sign, "unstable" the − sign (the two meet on the cone).
     """
     P, dev = _compressive_mean_and_deviator(pi)
-    ratio = float(np.linalg.norm(dev)) / P
+    ratio = math.sqrt(float(dev @ dev)) / P
     disc = 1.0 - (B / (2.0 * A)) * ratio * ratio
     if disc < -1e-12:
         raise InputError(f"stress ratio sigma_s/p = {ratio:.6g} is outside the GSH stability cone "
@@ -724,6 +726,8 @@ class GSH(Model):
         p = (sig[0] + sig[1] + sig[2]) / 3.0
         if not p > 0.0:
             raise InputError(f"GSH needs a compressive start, got p = {p:g} kPa")
+        if k_min_principal(sig) > 1e-6 * p:  # clearly none in tension (the closed form is good to ~1e-8 p)
+            return
         smin = principal_values(sig)[-1]
         if smin < 0.0:
             raise InputError(f"GSH cannot start in tension (smallest principal stress {smin:g} kPa)")

@@ -489,7 +489,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     if not off or n < 2:
         return
     reached = max(int(res.segment[n - 1]), 0) + 1  # segments are run in order: the first ones
-    spin = bool(np.any(res.controls[3][:reached]))
+    spin = bool(res.controls[3][:reached].any())
     dropped, rows, twins = {}, {}, {}
     for eff in off:
         plan = model.audit_plan(eff, spin)
@@ -558,9 +558,10 @@ def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model
 def _direct_contribution(res, n: int, stress_of_rates) -> float:
     """max_k |σ_effect(D_k)| / max_k |σ_k| for a stress the effect adds without being fed back, D_k the mean strain
     rate of the row interval that ends at row k (the start row takes the first interval's: the same maximum)."""
-    dt = np.diff(res.t[:n])
+    t, eps = res.t[:n], res.strain[:n]
+    dt = t[1:] - t[:-1]
     dt[dt <= 0.0] = np.inf
-    extra = stress_of_rates(np.diff(res.strain[:n], axis=0) / dt[:, None])
+    extra = stress_of_rates((eps[1:] - eps[:-1]) / dt[:, None])
     sig = res.stress[:n]
     top = math.sqrt(float((sig * sig).sum(axis=1).max()))
     return math.sqrt(float((extra * extra).sum(axis=1).max())) / top if top > 0.0 else 0.0
