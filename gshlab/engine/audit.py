@@ -433,6 +433,8 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     zprev = np.empty(zmax)
     rate0 = np.empty(zmax)
     zb_tmp = np.empty(zmax)
+    z_end = np.zeros((ne, zmax))  # each effect's state at the piece's end, and its mean, as its length was found
+    zbar_end = np.zeros((ne, zmax))
     held = np.empty((16, ne, nf))  # δ at the rows of a piece under an aged Jacobian (it may be done again)
     for j in range(ne):
         for i in range(nf):
@@ -497,6 +499,12 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                                             spin[s], b - a, shortest, zb_tmp, qd, sd, qp, qdp, zprev, rate0, z0)
                 if a + adv < b:
                     b = a + adv
+                for i in range(nz[j]):
+                    z_end[j, i] = qz[zidx[j, i]]
+                    zbar_end[j, i] = zb_tmp[i]
+        # a piece no effect cut short: each state was just integrated over it at the strain rate the first pass
+        # of the consistency loop below uses (the same midpoint), which takes it from there
+        integrated = b == t[kk]
         if ok and b < t[kk]:
             km = _row_after(t, 0.5 * (a + b), k)
             _interpolate(Y, t, km, 0.5 * (a + b), y)
@@ -519,12 +527,17 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 if nz[j] > 0:  # the effect's state over [a, b] at the twin's strain rate (guessed, then solved)
                     for i in range(nq):
                         qz[i] = ya[7 + i]
-                    for i in range(nz[j]):
-                        qz[zidx[j, i]] = z[j, i]
-                    _advance_effect_state(mid, par, flags_on[j], ya[6], qz, zidx[j, :nz[j]], za[j], zb[j], Dz,
-                                          spin[s], b - a, b - a, zb_tmp, qd, sd, qp, qdp, zprev, rate0, z0)
-                    for i in range(nz[j]):
-                        zbar[j, i] = zb_tmp[i]
+                    if rep == 0 and integrated:
+                        for i in range(nz[j]):
+                            qz[zidx[j, i]] = z_end[j, i]
+                            zbar[j, i] = zbar_end[j, i]
+                    else:
+                        for i in range(nz[j]):
+                            qz[zidx[j, i]] = z[j, i]
+                        _advance_effect_state(mid, par, flags_on[j], ya[6], qz, zidx[j, :nz[j]], za[j], zb[j], Dz,
+                                              spin[s], b - a, b - a, zb_tmp, qd, sd, qp, qdp, zprev, rate0, z0)
+                        for i in range(nz[j]):
+                            zbar[j, i] = zb_tmp[i]
                 _with(y, fb, zeros, zidx[j], nz[j], zbar[j], yon)  # at the recorded state
                 good = rhs(cp_on, yon, Don[j], f1, work) == STATUS_OK
                 stats[RHS] += 1.0
