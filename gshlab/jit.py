@@ -254,14 +254,22 @@ if ENABLED:
         ENABLED = False
 
 
-def kernel(fn=None, *, inline: bool = False):
+def kernel(fn=None, *, inline: bool = False, counted: bool = True):
     """Compile ``fn`` with numba (cached on disk) when available, else return it unchanged. ``inline``: numba
-    copies the function into each kernel that calls it (``@kernel(inline=True)``)."""
+    copies the function into each kernel that calls it (``@kernel(inline=True)``).
+
+    ``counted=False``: no reference counting of the arrays it handles (numba's ``_nrt=False``; the kernels it calls
+    are compiled the same way, so mark them too), for a kernel that allocates no array (its scratch comes from
+    :func:`scratch6` / :func:`scratch66` or its caller), returns none and keeps none beyond the call. A right-hand
+    side handles some twenty arrays (the control, the workspace, views of the state) on four levels of calls, and
+    each counted one costs two atomic operations per level: about 200 per evaluation (counted with gdb), most of its
+    time: uncounted, a GSH right-hand side takes 0.67 µs instead of 1.81, a vw one 0.65 instead of 1.56."""
     if fn is None:
-        return lambda f: kernel(f, inline=inline)
+        return lambda f: kernel(f, inline=inline, counted=counted)
     if _njit is None:
         return fn
-    disp = _njit(nogil=True, error_model="numpy", inline="always" if inline else "never")(fn)
+    options = {} if counted else {"_nrt": False}
+    disp = _njit(nogil=True, error_model="numpy", inline="always" if inline else "never", **options)(fn)
     disp._cache = _Cache(fn)  # what cache=True does, with the cache above
     _KERNELS.add(disp)
     return disp
@@ -287,3 +295,54 @@ def compile_for(fn, args) -> None:
 def backend() -> str:
     """'numba' or 'python': which path the kernels run on in this process."""
     return "numba" if _njit is not None else "python"
+
+
+# ---------------------------------------------------------------------------------------------- stack scratch
+def _stack_array(shape):
+    """A kernel's scratch float array of the fixed ``shape`` on its own stack frame (no allocation, no reference
+    count; valid until the kernel returns: never return it or keep it). Called from Python (the pure-Python path,
+    a kernel's ``py_func``) it is ``np.empty(shape)``."""
+    import numpy as np
+
+    def scratch():
+        return np.empty(shape)
+
+    if _njit is None:
+        return scratch
+    from numba import types
+    from numba.core import cgutils
+    from numba.core.extending import _Intrinsic
+    from numba.np.arrayobj import make_array, populate_array
+
+    class StackArray(_Intrinsic):
+        """numba's intrinsic, callable from Python too (a kernel's ``py_func``)."""
+
+        def __call__(self):
+            return self._defn.python()
+
+    aty = types.Array(types.float64, len(shape), "C")
+    size, strides = 1, []
+    for n in reversed(shape):
+        strides.insert(0, 8 * size)
+        size *= n
+
+    def on_stack(typingctx):
+        def codegen(context, builder, signature, args):
+            data = cgutils.alloca_once(builder, context.get_value_type(types.float64), size=size)
+            ary = make_array(aty)(context, builder)
+            const = [[context.get_constant(types.intp, v) for v in vals] for vals in (shape, strides)]
+            populate_array(ary, data=data, shape=cgutils.pack_array(builder, const[0]),
+                           strides=cgutils.pack_array(builder, const[1]),
+                           itemsize=context.get_constant(types.intp, 8), meminfo=None)
+            return ary._getvalue()
+
+        return aty(), codegen
+
+    on_stack.python = scratch
+    stack_array = StackArray(f"scratch{''.join(map(str, shape))}", on_stack)
+    stack_array._register()
+    return stack_array
+
+
+scratch6 = _stack_array((6,))  #: ``scratch6()``: a 6-vector of scratch in a kernel (uninitialised)
+scratch66 = _stack_array((6, 6))  #: ``scratch66()``: a 6x6 matrix of scratch in a kernel (uninitialised)

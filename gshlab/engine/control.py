@@ -17,9 +17,8 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
-import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, scratch6, scratch66
 from ..models import dispatch
 from ..tensor import k_ip_m, k_metric_grad
 from .linalg import SINGULAR_PIVOT, lu_factor6, lu_solve6
@@ -162,7 +161,7 @@ def control_solve(cp, e, q, D, work):
     return _newton(cp, e, q, D, work, iters, res)
 
 
-@kernel
+@kernel(counted=False)
 def _newton(cp, e, q, D, work, iters, res):
     """The general correction of :func:`control_solve`: Newton on D with the tangent H + Λ⊗n, residuals from the
     model's own ``rates``, backtracking line search. Returns (status, iterations, relative residual)."""
@@ -170,12 +169,12 @@ def _newton(cp, e, q, D, work, iters, res):
     mid, par, flags = cp.model_id, cp.params, cp.flags
     H, lam, s0, sd, sdabs, r, Dn = work.H, work.lam, work.s0, work.sigma_rate, work.sigma_rate_size, work.r, work.D_new
     J, LU, piv, qd = work.J, work.LU, work.piv, work.q_rate
-    n = np.empty(6)
-    K = np.empty((6, 6))
-    delta = np.empty(6)
-    sd_t = np.empty(6)
-    qd_t = np.empty(qd.size)
-    r_t = np.empty(6)
+    n = scratch6()
+    K = scratch66()
+    delta = scratch6()
+    sd_t = scratch6()
+    qd_t = work.q_rate_trial
+    r_t = scratch6()
     dispatch.rates(mid, par, flags, e, q, D, W, sd, qd)
     res = _residual(S, E, xdot, sd, D, r, sdabs)
     if res <= CONTROL_TOL:

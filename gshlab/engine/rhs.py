@@ -21,10 +21,11 @@ from .status import STATUS_NONFINITE, STATUS_OK
 
 #: scratch of one segment's right-hand sides: the rate form (H, Λ as ``lam``, s0), the control matrix J = S·H + E
 #: with its LU factors and pivots, three 6-vectors of the closed form (a, b, t), the candidate rate D_new, the control
-#: residual r, the stress rate and the size of its terms, the model-state rates q_rate, and the ``counters``
-#: [evaluations, largest control iterations, largest control residual] (indices below)
+#: residual r, the stress rate and the size of its terms, the model-state rates q_rate, the ``counters``
+#: [evaluations, largest control iterations, largest control residual] (indices below) and the model-state rates of
+#: the control Newton's trial point
 Work = namedtuple("Work", ["H", "J", "LU", "piv", "lam", "s0", "a", "b", "t", "D_new", "r", "sigma_rate",
-                           "sigma_rate_size", "q_rate", "counters"])
+                           "sigma_rate_size", "q_rate", "counters", "q_rate_trial"])
 EVALS, CONTROL_ITERATIONS, CONTROL_RESIDUAL = 0, 1, 2
 
 
@@ -32,13 +33,13 @@ def new_work(nq: int) -> Work:
     """A :data:`Work` for a model with ``nq`` state variables (allocate once per segment, reuse for every rhs)."""
     return Work(np.zeros((6, 6)), np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6, dtype=np.int64), np.zeros(6),
                 np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6),
-                np.zeros(6), np.zeros(nq), np.zeros(3))
+                np.zeros(6), np.zeros(nq), np.zeros(3), np.zeros(nq))
 
 
 make_work = kernel(new_work)  # the same, inside compiled code
 
 
-@kernel
+@kernel(counted=False)
 def rhs(cp, y, D, dy, work):
     """dy/dt at y under the control ``cp`` (a ControlProblem); D is the warm start of the control solve (updated).
     Returns a status; counts the evaluation in ``work.counters``.
@@ -70,7 +71,7 @@ def rhs(cp, y, D, dy, work):
     return STATUS_OK
 
 
-@kernel
+@kernel(counted=False)
 def stress_rows(mid, par, flags, Y, out):
     """out[k] = the model's stress (Mandel, compression positive, kPa) of the engine state Y[k] = [ε, e, q]."""
     for k in range(Y.shape[0]):

@@ -10,7 +10,7 @@ from . import elastic, gsh, hypoelastic, hypoplastic
 ROUTED = {0: 'elastic', 5: 'elastic', 1: 'hypoelastic', 2: 'gsh', 4: 'hypoplastic', 3: 'hypoplastic'}
 
 
-@kernel
+@kernel(counted=False)
 def stress(mid, par, flags, e, q, out):
     if mid == 0 or mid == 5:  # elastic, relaxation
         elastic.stress(mid, par, flags, e, q, out)
@@ -25,7 +25,7 @@ def stress(mid, par, flags, e, q, out):
             out[i] = math.nan
 
 
-@kernel
+@kernel(counted=False)
 def form(mid, par, flags, e, q, D, W, H, lam, s0):
     if mid == 0 or mid == 5:  # elastic, relaxation
         return elastic.form(mid, par, flags, e, q, D, W, H, lam, s0)
@@ -44,7 +44,7 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
         return -1, math.nan
 
 
-@kernel
+@kernel(counted=False)
 def state_rates(mid, par, flags, e, q, D, W, sd, qd):
     if mid == 0 or mid == 5:  # elastic, relaxation
         elastic.state_rates(mid, par, flags, e, q, D, W, sd, qd)
@@ -59,7 +59,7 @@ def state_rates(mid, par, flags, e, q, D, W, sd, qd):
             qd[i] = math.nan
 
 
-@kernel
+@kernel(counted=False)
 def margins(mid, par, flags, e, q, out):
     if mid == 0 or mid == 5:  # elastic, relaxation
         elastic.margins(mid, par, flags, e, q, out)

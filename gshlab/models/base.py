@@ -84,7 +84,7 @@ KERNEL_ARGUMENTS = Kernels(
 )
 
 
-@kernel
+@kernel(counted=False)
 def k_stress_rate(H, lam, s0, m, D, out):
     """out = H:D + Λ|D|_m + s0: the stress rate of a rate form at D (kPa/s, engine convention)."""
     nD = k_metric_norm(D, m)
@@ -95,7 +95,7 @@ def k_stress_rate(H, lam, s0, m, D, out):
         out[i] = acc
 
 
-@kernel
+@kernel(counted=False)
 def stress_from_state(mid, par, flags, e, q, out):
     """The ``stress`` kernel of a model whose state begins with its stress (:data:`STRESS`): out = q[0:6]."""
     for i in range(6):

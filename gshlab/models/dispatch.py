@@ -14,9 +14,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, scratch6, scratch66
 from ._routes import ROUTED, form, margins, state_rates, stress
 from .base import k_stress_rate
 from .registry import check_routed
@@ -24,13 +23,13 @@ from .registry import check_routed
 check_routed(ROUTED)
 
 
-@kernel
+@kernel(counted=False)
 def rates(mid, par, flags, e, q, D, W, sd, qd):
     """(dσ/dt, dq/dt) at the strain rate D and spin W (engine convention): σ̇ from the rate form, then the state
     rates. NaN throughout for an unknown id."""
-    H = np.empty((6, 6))
-    lam = np.empty(6)
-    s0 = np.empty(6)
+    H = scratch66()
+    lam = scratch6()
+    s0 = scratch6()
     piece, m = form(mid, par, flags, e, q, D, W, H, lam, s0)
     if piece < 0:
         for i in range(6):

@@ -54,13 +54,13 @@ RELAXATION_PARAMETERS = (
 RELAXATION_PAR = offsets(RELAXATION_PARAMETERS)
 
 
-@kernel
+@kernel(counted=False)
 def _bulk_shear(E, nu):
     """(K, G) of Young's modulus E and Poisson's ratio ν: K = E/(3(1 − 2ν)), G = E/(2(1 + ν))."""
     return E / (3.0 * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
 
 
-@kernel
+@kernel(counted=False)
 def fill_isotropic(H, K, G):
     """H = the isotropic stiffness 3K (I⊗I)/3 + 2G P_dev (Mandel 6x6) of bulk modulus K and shear modulus G."""
     for i in range(6):
@@ -74,7 +74,7 @@ def fill_isotropic(H, K, G):
         H[i, i] = 2.0 * G
 
 
-@kernel
+@kernel(counted=False)
 def _moduli(mid, par):
     """(K, G) of the (instantaneous) stiffness C."""
     if mid == ELASTIC:
@@ -82,7 +82,7 @@ def _moduli(mid, par):
     return _bulk_shear(par[RELAXATION_PAR.E], par[RELAXATION_PAR.nu])
 
 
-@kernel
+@kernel(counted=False)
 def form(mid, par, flags, e, q, D, W, H, lam, s0):
     K, G = _moduli(mid, par)
     fill_isotropic(H, K, G)
@@ -96,7 +96,7 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
     return 0, 1.0 / 3.0
 
 
-@kernel
+@kernel(counted=False)
 def state_rates(mid, par, flags, e, q, D, W, sd, qd):
     """dq/dt given the stress rate sd at D: the stress block is sd; relaxation adds dσ_eq/dt = C_∞:D + spin."""
     for i in range(6):
@@ -115,7 +115,7 @@ def state_rates(mid, par, flags, e, q, D, W, sd, qd):
             qd[6 + i] += (K - 2.0 * G / 3.0) * tr
 
 
-@kernel
+@kernel(counted=False)
 def margins(mid, par, flags, e, q, out):
     """p_eq_zero (relaxation): the long-term modulus with n > 0 needs p_eq > 0; linear elasticity has no limits."""
     if mid == RELAXATION:

@@ -47,7 +47,7 @@ import math
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, scratch6, scratch66
 from ..tensor import (I6, SQRT2, axisym, dev_of, deviatoric_state, k_metric_norm, k_spin_term, metric_norm,
                       principal_values)
 from .base import AuditPlan, Effect, Kernels, Model, Param, Variable, limit_state, offsets
@@ -131,7 +131,7 @@ def k_shear(u):
     return m, delta, max(delta, _DELTA_REL_FLOOR * us, _DELTA_ABS_FLOOR), us
 
 
-@kernel
+@kernel(counted=False)
 def k_energy(u, A, B):
     """w = sqrt(Δ)(2/5 B Δ² + A u_s²) [seed Eq 7, PHYSICS §G1] (kPa when A, B are)."""
     _, _, d, us = k_shear(u)
@@ -150,7 +150,7 @@ def k_elastic_stress(u, A, B, out):
         out[i] += iso
 
 
-@kernel
+@kernel(counted=False)
 def k_stiffness(u, A, B, out):
     """M = ∂π/∂u (Mandel 6x6) [seed Eq 25, §G2]: negative definite where stable (π compression +, u extension +).
 
@@ -192,7 +192,7 @@ def k_packing_factor(e, e_loose, e_close):
     return ratio ** PACKING_EXPONENT, PACKING_EXPONENT * (-1.0 / num - 1.0 / den)
 
 
-@kernel
+@kernel(counted=False)
 def k_sym_product(a, b, out):
     """out = a·b + b·a of two symmetric tensors (Mandel in and out)."""
     r = 1.0 / SQRT2
@@ -206,7 +206,7 @@ def k_sym_product(a, b, out):
     out[5] = SQRT2 * (a11 * b12 + a12 * b22 + a13 * b23 + b11 * a12 + b12 * a22 + b13 * a23)
 
 
-@kernel
+@kernel(counted=False)
 def k_min_principal(s):
     """Smallest eigenvalue of a symmetric tensor (Mandel), closed trigonometric form."""
     r = 1.0 / SQRT2
@@ -250,7 +250,7 @@ def _stress(par, flags, A, B, u, sig):
     return tr_pi
 
 
-@kernel
+@kernel(counted=False)
 def _tangent(par, flags, A, B, u, tr_pi, N):
     """N = ∂σ/∂u of :func:`_stress` (tr_pi = tr π, which it returns)."""
     a = 1.0 - par[GSH_PAR.alpha]
@@ -286,7 +286,7 @@ def _relaxation_direction(par, u, m, i):
     return r
 
 
-@kernel
+@kernel(counted=False)
 def _elastic_strain_rate(par, flags, u, T, D, W, out):
     """u̇ for the engine's D (compression +): −(1−α)D + T r [+ α1 (u⁰:D) I] [+ uD + Du + W·u − u·W]."""
     a = 1.0 - par[GSH_PAR.alpha]
@@ -304,7 +304,7 @@ def _elastic_strain_rate(par, flags, u, T, D, W, out):
         for i in range(3):
             out[i] += par[GSH_PAR.alpha1] * ud
     if (flags & _F_CONV) != 0:
-        tmp = np.empty(6)
+        tmp = scratch6()
         k_sym_product(u, D, tmp)
         for i in range(6):
             out[i] += tmp[i]
@@ -321,13 +321,13 @@ def _granular_temperature(par, flags, q, D):
     return par[GSH_PAR.c] * k_metric_norm(D, par[GSH_PAR.epsilon])
 
 
-@kernel
+@kernel(counted=False)
 def stress(mid, par, flags, e, q, out):
     A, B, _ = _stiffness_law(par, flags, e, q)
     _stress(par, flags, A, B, q[0:6], out)
 
 
-@kernel
+@kernel(counted=False)
 def state_rates(mid, par, flags, e, q, D, W, sd, qd):
     """dq/dt at D: u̇ (§G5) and the T_g balance; it needs neither the stiffness nor the stress rate ``sd``."""
     T = 0.0
@@ -344,26 +344,32 @@ def state_rates(mid, par, flags, e, q, D, W, sd, qd):
     qd[_ES] = 0.0
 
 
-@kernel
+@kernel(counted=False)
 def form(mid, par, flags, e, q, D, W, H, lam, s0):
     u = q[0:6]
     A, B, dlnf = _stiffness_law(par, flags, e, q)
-    sig = np.empty(6)
-    N = np.empty((6, 6))
+    sig = scratch6()
+    N = scratch66()
     _tangent(par, flags, A, B, u, _stress(par, flags, A, B, u, sig), N)
     a = 1.0 - par[GSH_PAR.alpha]
-    J = np.zeros((6, 6))
+    J = scratch66()
     for i in range(6):
+        for j in range(6):
+            J[i, j] = 0.0
         J[i, i] = -a
     if (flags & _F_ALPHA1) != 0:
         m = (u[0] + u[1] + u[2]) / 3.0
         for i in range(3):
             for j in range(6):
                 J[i, j] += par[GSH_PAR.alpha1] * (u[j] - m if j < 3 else u[j])
-    s_u = np.zeros(6)
+    s_u = scratch6()
+    for i in range(6):
+        s_u[i] = 0.0
     if (flags & _F_CONV) != 0:
-        ej = np.zeros(6)
-        col = np.empty(6)
+        ej = scratch6()
+        for i in range(6):
+            ej[i] = 0.0
+        col = scratch6()
         for j in range(6):
             ej[j] = 1.0
             k_sym_product(u, ej, col)
@@ -382,7 +388,9 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
         for i in range(6):
             for j in range(3):
                 H[i, j] += k * sig[i]
-    r = np.zeros(6)
+    r = scratch6()
+    for i in range(6):
+        r[i] = 0.0
     if (flags & _F_RELAX) != 0:
         m = (u[0] + u[1] + u[2]) / 3.0
         for i in range(6):
@@ -402,7 +410,7 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
     return 0, par[GSH_PAR.epsilon]
 
 
-@kernel
+@kernel(counted=False)
 def margins(mid, par, flags, e, q, out):
     """delta, stability, tension, void_ratio (see GSH.limits)."""
     u = q[0:6]
@@ -412,7 +420,7 @@ def margins(mid, par, flags, e, q, out):
     two_xi_d2 = 2.0 * par[GSH_PAR.xi] * delta * delta
     den = two_xi_d2 + us * us
     out[1] = (two_xi_d2 - us * us) / den if den > 0.0 else 1.0
-    sig = np.empty(6)
+    sig = scratch6()
     _stress(par, flags, A, B, u, sig)
     nrm = 0.0
     for i in range(6):

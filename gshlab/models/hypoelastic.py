@@ -31,13 +31,13 @@ HYPOELASTIC_PARAMETERS = (
 HYPOELASTIC_PAR = offsets(HYPOELASTIC_PARAMETERS)
 
 
-@kernel
+@kernel(counted=False)
 def _pressure_factor(par, p):
     """(p/p_ref)^n, p floored at 0 so that the kernels stay finite beyond the p_zero limit."""
     return (max(p, 0.0) / par[HYPOELASTIC_PAR.p_ref]) ** par[HYPOELASTIC_PAR.n]
 
 
-@kernel
+@kernel(counted=False)
 def form(mid, par, flags, e, q, D, W, H, lam, s0):
     """H = C(p), Λ = 0, s0 = W·σ − σ·W; one piece (0), Euclidean metric (1/3)."""
     f = _pressure_factor(par, (q[0] + q[1] + q[2]) / 3.0)
@@ -48,14 +48,14 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
     return 0, 1.0 / 3.0
 
 
-@kernel
+@kernel(counted=False)
 def state_rates(mid, par, flags, e, q, D, W, sd, qd):
     """The state is the stress: dq/dt = dσ/dt."""
     for i in range(6):
         qd[i] = sd[i]
 
 
-@kernel
+@kernel(counted=False)
 def margins(mid, par, flags, e, q, out):
     """p_zero = p/p_ref: the power law needs p > 0."""
     out[0] = (q[0] + q[1] + q[2]) / 3.0 / par[HYPOELASTIC_PAR.p_ref]

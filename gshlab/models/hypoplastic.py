@@ -54,7 +54,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, scratch6
 from ..tensor import SQRT2, SQRT3, SQRT6, deviatoric_state, k_dot, k_spin_term
 from .base import STRESS, AuditPlan, Effect, Kernels, Model, Param, Variable, limit_state, offsets
 from .base import stress_from_state as stress  # the state begins with the stress
@@ -101,12 +101,12 @@ METRIC = 1.0 / 3.0  # |D|_m with m = 1/3 is the Euclidean |D|
 
 
 # ---------------------------------------------------------------------------------------------- kernels
-@kernel
+@kernel(counted=False)
 def _on(flags, bit):
     return (flags >> bit) & 1 == 1
 
 
-@kernel
+@kernel(counted=False)
 def _low_pressure(sig, p_min):
     """(lift, w) of the low-pressure substitute (module docstring, PHYSICS §H4): below the floor p_min the kernels
     take L and Λ at the stress lifted isotropically by ``lift`` = p_min − p and scale them by w = max(p, 0)/p_min;
@@ -117,14 +117,14 @@ def _low_pressure(sig, p_min):
     return p_min - p, max(p, 0.0) / p_min
 
 
-@kernel
+@kernel(counted=False)
 def _vw_a(par):
     """a = √3 (3 − sin φ_c)/(2√2 sin φ_c)   (PHYSICS §H2; φ_c arrives in radians)."""
     s = math.sin(par[VW_PAR.phi_c])
     return SQRT3 * (3.0 - s) / (2.0 * SQRT2 * s)
 
 
-@kernel
+@kernel(counted=False)
 def _vw_shape6(t0, t1, t2, t3, t4, t5):
     """Matsuoka–Nakai shape factor F of T̂* (PHYSICS §H2) and its radicand (clamped as in the module docstring), from
     the Mandel components of T̂* (scalars: the hot path allocates nothing)."""
@@ -151,21 +151,21 @@ def _vw_shape6(t0, t1, t2, t3, t4, t5):
     return max(F, _F_FLOOR), rad
 
 
-@kernel
+@kernel(counted=False)
 def _vw_voids(par, p):
     """(e_i, e_c, e_d) at mean stress p > 0 (kPa): e_x0 exp[−(3p/h_s)^n]."""
     x = math.exp(-((3.0 * p / par[VW_PAR.hs]) ** par[VW_PAR.n]))
     return par[VW_PAR.ei0] * x, par[VW_PAR.ec0] * x, par[VW_PAR.ed0] * x
 
 
-@kernel
+@kernel(counted=False)
 def _vw_fb_denominator(par):
     a = _vw_a(par)
     r = (par[VW_PAR.ei0] - par[VW_PAR.ed0]) / (par[VW_PAR.ec0] - par[VW_PAR.ed0])
     return 3.0 + a * a - SQRT3 * a * r ** par[VW_PAR.alpha]
 
 
-@kernel
+@kernel(counted=False)
 def _vw_factors(par, flags, e, p):
     """(f_b, f_e, f_d) of PHYSICS §H2 at mean stress p > 0; e clamped to [e_d, e_i]; f_e = f_d = 1 without density."""
     hs = par[VW_PAR.hs]
@@ -182,7 +182,7 @@ def _vw_factors(par, flags, e, p):
     return fb, fe, fd
 
 
-@kernel
+@kernel(counted=False)
 def _vw_base(par, flags, e, sig, L, lam):
     """L and Λ = −f_d N of von Wolffersdorff's equation at σ (engine convention): σ̇ = L:D + Λ|D|.
 
@@ -206,7 +206,7 @@ def _vw_base(par, flags, e, sig, L, lam):
         lam[i] = -c * fd * a * F * (that + ts)
 
 
-@kernel
+@kernel(counted=False)
 def _square6(a0, a1, a2, a3, a4, a5):
     """The Mandel components of a·a (the matrix product of a symmetric tensor with itself), on scalars."""
     r = 1.0 / SQRT2
@@ -218,7 +218,7 @@ def _square6(a0, a1, a2, a3, a4, a5):
             SQRT2 * (a0 * a12 + a12 * a1 + a13 * a23))
 
 
-@kernel
+@kernel(counted=False)
 def _kolymbas_base(par, flags, sig, L, lam):
     """L and Λ = −N of the four-constant equation at σ (engine convention): σ̇ = L:D + Λ|D|. Allocation-free."""
     lift, w = _low_pressure(sig, par[KOLYMBAS_PAR.p_min])
@@ -241,7 +241,7 @@ def _kolymbas_base(par, flags, sig, L, lam):
         lam[i] = w * (par[KOLYMBAS_PAR.C3] * sq[i] + par[KOLYMBAS_PAR.C4] * sd2[i]) / tr
 
 
-@kernel
+@kernel(counted=False)
 def _base(mid, par, flags, e, sig, L, lam):
     if mid == KOLYMBAS:
         _kolymbas_base(par, flags, sig, L, lam)
@@ -249,7 +249,7 @@ def _base(mid, par, flags, e, sig, L, lam):
         _vw_base(par, flags, e, sig, L, lam)
 
 
-@kernel
+@kernel(counted=False)
 def _igs_direction_into(par, q, k0, hhat):
     """ρ_h (clipped to ≤ 1) of h = q[k0:k0 + 6]; writes ĥ into hhat (0 at h = 0; scaled, so no underflow)."""
     hmax = 0.0
@@ -267,7 +267,7 @@ def _igs_direction_into(par, q, k0, hhat):
     return min(hmax * ns / par[VW_PAR.R], 1.0)
 
 
-@kernel
+@kernel(counted=False)
 def _igs_stiffness(par, H, lam, q, D, hhat):
     """Turn (H, Λ) = (L, Λ) into (M, 0) of PHYSICS §H3 in engine convention, in place, on the piece of D
     (1: ĥ:D > 0, 0: ĥ:D ≤ 0); h = q[6:12], ĥ is written into ``hhat``. Returns the piece."""
@@ -293,7 +293,7 @@ def _igs_stiffness(par, H, lam, q, D, hhat):
     return 1 if loading else 0
 
 
-@kernel
+@kernel(counted=False)
 def form(mid, par, flags, e, q, D, W, H, lam, s0):
     _base(mid, par, flags, e, q, H, lam)
     piece = 0
@@ -307,7 +307,7 @@ def form(mid, par, flags, e, q, D, W, H, lam, s0):
     return piece, METRIC
 
 
-@kernel
+@kernel(counted=False)
 def state_rates(mid, par, flags, e, q, D, W, sd, qd):
     """dq/dt at D given the stress rate sd there: the stress block is sd itself, then (vw) the §H3 law of h."""
     for i in range(6):
@@ -323,13 +323,13 @@ def state_rates(mid, par, flags, e, q, D, W, sd, qd):
             for i in range(6):
                 qd[6 + i] = D[i] - f * hhat[i]
             if _on(flags, JAUMANN):
-                spin = np.empty(6)
+                spin = scratch6()
                 k_spin_term(q[6:12], W, spin)
                 for i in range(6):
                     qd[6 + i] += spin[i]
 
 
-@kernel
+@kernel(counted=False)
 def margins(mid, par, flags, e, q, out):
     p = (q[0] + q[1] + q[2]) / 3.0
     p_min = par[KOLYMBAS_PAR.p_min] if mid == KOLYMBAS else par[VW_PAR.p_min]

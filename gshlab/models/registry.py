@@ -131,7 +131,7 @@ def routing_source() -> str:
     ]
     for field, args in zip(Kernels._fields, KERNEL_ARGUMENTS):
         arglist = ", ".join(args)
-        lines += ["", "", "@kernel", f"def {field}({arglist}):"]
+        lines += ["", "", "@kernel(counted=False)", f"def {field}({arglist}):"]
         for k, (module, ids) in enumerate(by_module.items()):
             test = " or ".join(f"mid == {mid}" for mid, _ in ids)
             names = ", ".join(name for _, name in ids)
