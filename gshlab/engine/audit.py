@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import namedtuple
 
 import numpy as np
 
@@ -77,6 +78,9 @@ EFFECT_STEP = 0.1
 CONSISTENT = 1e-2
 #: pieces closer than this to the flow surface (1 − |b|_m) carry the perturbation through unchanged
 FLOW_MARGIN = 0.1
+#: the rows of one piece whose perturbations wait for its growth test at most (a longer piece records them and
+#: records them again if it is done again)
+HELD_ROWS = 1024
 MAX_SUBSTEPS = 64  # trapezoidal sub-steps of δ per stretch between rows; beyond them implicit Euler
 FD_STEP = 1.4901161193847656e-08  # √(machine epsilon)
 #: counters of :func:`perturbations` (``stats``): right-hand sides, Jacobians, pieces, pieces at a flow surface, pieces
@@ -136,7 +140,7 @@ def _resolution(a, b, nD, z):
     return r if r > 0.0 else 0.5 * abs(z) + 1e-300
 
 
-@kernel
+@kernel(counted=False)
 def _advance_effect_state(mid, par, flags, e, q, zidx, za, zb, D, W, T, tmin, zbar, qd, sd, qp, qdp, zprev, rate0,
                           z0):
     """Integrate the effect's state q[zidx] over at most T at the fixed strain rate D with the twin's state rates:
@@ -331,7 +335,7 @@ def _add_direction(V, m, w):
     return m + 1
 
 
-@kernel
+@kernel(counted=False)
 def _run_basis(Y, y0_on, fb, scale, V, w):
     """An orthonormal basis (the first columns of V, in components scaled by ``scale``; returns how many) of the
     directions the run and its twins take in the fed-back components: the recorded states' changes from the start
@@ -346,7 +350,7 @@ def _run_basis(Y, y0_on, fb, scale, V, w):
     return m
 
 
-@kernel
+@kernel(counted=False)
 def _directions(V0, m0, frc, delta, moving, scale, Vw, w):
     """The directions, in components scaled by ``scale``, along which the Jacobian is needed (an orthonormal
     basis: the first columns of Vw; returns how many): the run's own (``V0``, :func:`_run_basis`) and each moving
@@ -366,6 +370,14 @@ def _directions(V0, m0, frc, delta, moving, scale, Vw, w):
             m = _add_direction(Vw, m, w)
     return m
 
+#: the arrays of :func:`_walk` (allocated by :func:`perturbations`: a kernel that counts no references cannot)
+Scratch = namedtuple("Scratch", [
+    "scale", "floor", "out", "lim", "work", "y", "ya", "yon", "yp", "f0", "f1", "fp", "D", "Dc", "Dz", "dD_prev", "DJ",
+    "yJ", "Don", "dD", "J", "JV", "Vw", "wv", "V0", "M", "LU", "piv", "delta", "frc", "moving", "delta0", "rv", "zeros",
+    "s_on", "qz", "qd", "qp", "qdp", "sd", "z", "zbar", "z0", "zprev", "rate0", "zb_tmp", "z_end", "zbar_end", "held",
+    "H", "lam", "s0"])
+
+
 @kernel
 def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, blk,
                   declared, zidx, nz, za, zb, y0_on, nlim, upto, est, stats):
@@ -384,58 +396,78 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     nf = fb.size
     nq = ny - 7
     zmax = zidx.shape[1]
-    scale = np.empty(nf)
-    floor = np.empty(blk.size - 1)
+    arrays = Scratch(
+        np.empty(nf),  # scale
+        np.empty(blk.size - 1),  # floor
+        np.zeros((ne, n)),  # out
+        np.empty((2, nlim)),  # lim
+        make_work(nq),  # work
+        np.empty(ny),  # y
+        np.empty(ny),  # ya
+        np.empty(ny),  # yon
+        np.empty(ny),  # yp
+        np.empty(ny),  # f0
+        np.empty(ny),  # f1
+        np.empty(ny),  # fp
+        np.zeros(6),  # D
+        np.zeros(6),  # Dc
+        np.zeros(6),  # Dz
+        np.zeros(6),  # dD_prev
+        np.zeros(6),  # DJ
+        np.zeros(ny),  # yJ
+        np.zeros((ne, 6)),  # Don
+        np.zeros((ne, 6)),  # dD
+        np.zeros((nf, nf)),  # J
+        np.zeros((nf, nf)),  # JV
+        np.zeros((nf, nf)),  # Vw
+        np.zeros(nf),  # wv
+        np.zeros((nf, nf)),  # V0
+        np.zeros((nf, nf)),  # M
+        np.zeros((nf, nf)),  # LU
+        np.zeros(nf, dtype=np.int64),  # piv
+        np.zeros((ne, nf)),  # delta
+        np.zeros((ne, nf)),  # frc
+        np.zeros(ne, dtype=np.bool_),  # moving
+        np.zeros((ne, nf)),  # delta0
+        np.empty(nf),  # rv
+        np.zeros(nf),  # zeros
+        np.empty(6),  # s_on
+        np.empty(nq),  # qz
+        np.empty(nq),  # qd
+        np.empty(nq),  # qp
+        np.empty(nq),  # qdp
+        np.empty(6),  # sd
+        np.zeros((ne, zmax)),  # z
+        np.zeros((ne, zmax)),  # zbar
+        np.empty(zmax),  # z0
+        np.empty(zmax),  # zprev
+        np.empty(zmax),  # rate0
+        np.empty(zmax),  # zb_tmp
+        np.zeros((ne, zmax)),  # z_end
+        np.zeros((ne, zmax)),  # zbar_end
+        np.empty((min(n, HELD_ROWS), ne, nf)),  # held
+        np.empty((6, 6)),  # H
+        np.empty(6),  # lam
+        np.empty(6),  # s0
+    )
+    _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, blk, declared, zidx,
+          nz, za, zb, y0_on, upto, est, stats, arrays)
+
+
+@kernel(counted=False)
+def _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, blk, declared, zidx,
+          nz, za, zb, y0_on, upto, est, stats, arrays):
+    """The walk of :func:`perturbations` along the run, in its ``arrays`` (:data:`Scratch`)."""
+    n, ny = Y.shape
+    ne = flags_on.size
+    nf = fb.size
+    nq = ny - 7
+    (scale, floor, out, lim, work, y, ya, yon, yp, f0, f1, fp, D, Dc, Dz, dD_prev, DJ, yJ, Don, dD, J, JV, Vw, wv, V0,
+     M, LU, piv, delta, frc, moving, delta0, rv, zeros, s_on, qz, qd, qp, qdp, sd, z, zbar, z0, zprev, rate0,
+     zb_tmp, z_end, zbar_end, held, H, lam, s0) = arrays
     _block_scales(Y, fb, blk, declared, scale, floor)
-    out = np.zeros((ne, n))  # |σ_on − σ_k| at row k
-    lim = np.empty((2, nlim))  # the twin's and the model's margins
-    work = make_work(nq)
-    y = np.empty(ny)
-    ya = np.empty(ny)
-    yon = np.empty(ny)
-    yp = np.empty(ny)
-    f0 = np.empty(ny)
-    f1 = np.empty(ny)
-    fp = np.empty(ny)
-    D = np.zeros(6)
-    Dc = np.zeros(6)
-    Dz = np.zeros(6)
-    dD_prev = np.zeros(6)
-    DJ = np.zeros(6)
-    yJ = np.zeros(ny)
-    Don = np.zeros((ne, 6))
-    dD = np.zeros((ne, 6))
-    J = np.zeros((nf, nf))
-    JV = np.zeros((nf, nf))
-    Vw = np.zeros((nf, nf))
-    wv = np.zeros(nf)
-    V0 = np.zeros((nf, nf))
     m0 = _run_basis(Y, y0_on, fb, scale, V0, wv)
-    M = np.zeros((nf, nf))
-    LU = np.zeros((nf, nf))
-    piv = np.zeros(nf, dtype=np.int64)
-    delta = np.zeros((ne, nf))
-    frc = np.zeros((ne, nf))
-    moving = np.zeros(ne, dtype=np.bool_)
     mJ = 0
-    delta0 = np.zeros((ne, nf))
-    rv = np.empty(nf)
-    zeros = np.zeros(nf)
-    s_on = np.empty(6)
-    qz = np.empty(nq)
-    qd = np.empty(nq)
-    qp = np.empty(nq)
-    qdp = np.empty(nq)
-    sd = np.empty(6)
-    z = np.zeros((ne, zmax))
-    zbar = np.zeros((ne, zmax))
-    z0 = np.empty(zmax)
-    zprev = np.empty(zmax)
-    rate0 = np.empty(zmax)
-    zb_tmp = np.empty(zmax)
-    z_end = np.zeros((ne, zmax))  # each effect's state at the piece's end, and its mean, as its length was found
-    zbar_end = np.zeros((ne, zmax))
-    held = np.empty((16, ne, nf))  # δ at the rows of a piece under an aged Jacobian (it may be done again)
     for j in range(ne):
         for i in range(nf):
             delta[j, i] = y0_on[j, fb[i]] - Y[0, fb[i]]
@@ -443,9 +475,6 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
             z[j, i] = y0_on[j, 7 + zidx[j, i]]
             zbar[j, i] = z[j, i]
         out[j, 0] = _stress_change(mid, par, flags_on[j], Y, sig, fb, zidx[j], nz[j], delta[j], z[j], 0, yon, s_on)
-    H = np.empty((6, 6))
-    lam = np.empty(6)
-    s0 = np.empty(6)
     _, metric = dispatch.form(mid, par, flags_off, Y[0, 6], Y[0, 7:], Dc, spin[0], H, lam, s0)
     cp_off = ControlProblem(mid, par, flags_off, pw_off, S[0], E[0], xdot[0], spin[0])
     have_J = False
@@ -592,8 +621,12 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         for j in range(ne):
             for i in range(nf):
                 delta0[j, i] = delta[j, i]
+        last = kk  # the piece's rows are at most recorded0 + 1 .. last
+        while last + 1 < n and t[last + 1] <= b:
+            last += 1
         for attempt in range(2):  # the second with a fresh Jacobian, where a δ grew under the aged one
-            defer = any_moving and not fresh  # ... so the rows wait for the growth test
+            # ... so the rows wait for the growth test (where they fit; else they are recorded again if it fails)
+            defer = any_moving and not fresh and last - recorded0 <= held.shape[0]
             if any_moving and fresh:  # J = ∂F_off/∂y by forward differences along the perturbations' directions
                 mJ = _jacobian(cp_off, y, D, f0, V0, m0, frc, delta, moving, scale, fb, Vw, wv, yp, Dc, fp, work, JV,
                                J)
@@ -645,11 +678,9 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
                 while recorded + 1 < n and t[recorded + 1] <= tau:
                     recorded += 1
                     if defer:  # the perturbations at the rows, evaluated once this attempt stands
-                        if recorded - recorded0 > held.shape[0]:
-                            grown = np.empty((2 * held.shape[0], ne, nf))
-                            grown[:held.shape[0]] = held
-                            held = grown
-                        held[recorded - recorded0 - 1] = delta
+                        for j in range(ne):
+                            for i in range(nf):
+                                held[recorded - recorded0 - 1, j, i] = delta[j, i]
                         continue
                     for j in range(ne):
                         if recorded < upto[j]:
@@ -719,7 +750,7 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         est[j] = big / top if top > 0.0 else 0.0
 
 
-@kernel
+@kernel(counted=False)
 def _block_scales(Y, fb, blk, declared, scale, floor):
     """The fed-back components' sizes over the run (``scale``; the void ratio's, block 0, is 1; a model variable's
     the largest norm of its block over the rows, at least its ``declared`` size) and the blocks' floors of
