@@ -44,8 +44,10 @@ and the estimate is only as good as that interpolation.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import namedtuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -769,32 +771,60 @@ def _block_scales(Y, fb, blk, declared, scale, floor):
         floor[b] = 0.1 * size
 
 
-def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, rows=None) -> dict:
-    """{effect: max_k |σ_on − σ_k| / max_k |σ_k|} over the first ``n`` rows of ``res``, if its model were each
-    plan's twin (:class:`gshlab.models.base.AuditPlan`: the same state layout, the effect on; its own ``state`` and
-    ``resolution``), by :func:`perturbations`; over fewer rows where the twin's run would have stopped earlier (as
-    the rerun's comparison is over the rows both runs have): ``rows`` (a dict) gets {effect: rows covered} for
-    those. ``feedback``: indices into q of the model state the rate form reads (default all). A twin that refuses
-    the run's start (InputError) is left out."""
-    from ..errors import InputError
-    from ..jit import compile_for, is_compiled
+class AuditPlans(NamedTuple):
+    """What auditing a run of a model needs that depends on the model alone (its kind, label, parameters and
+    effects) and on whether the path turns it (:func:`audit_plans`)."""
 
-    model = res.model
-    twins, starts = [], []
-    for eff, plan in plans.items():
-        if plan.start_as_run:
-            starts.append(res.y[0])
+    off: tuple  #: the effects the model leaves out, in its order
+    exact: dict  #: effect -> its contribution, known without computing
+    direct: dict  #: effect -> the stress it adds at rows of strain rates (not fed back)
+    twins: tuple  #: (effect, AuditPlan) pairs whose difference :func:`perturbations` propagates
+    kernel: tuple  #: the twins' arguments of :func:`perturbations` (flags_on .. nz, za, zb, fb, blk, declared, nlim)
+
+
+_PLANS: dict = {}
+_PLANS_KEPT = 32
+_PLANS_LOCK = threading.Lock()
+
+
+def audit_plans(model, spin: bool) -> AuditPlans:
+    """The :class:`AuditPlans` of ``model`` (``spin``: the path turns the material), made once per kind of model,
+    label, parameters, effects and ``spin`` in a process (a lab run builds its model afresh each time)."""
+    mine = model.__dict__.setdefault("_audit_plans", {})
+    if (model.label, spin) in mine:
+        return mine[model.label, spin]
+    try:
+        key = (type(model), model.label, tuple(model.params.items()), model.effects_on, spin)
+        hash(key)
+    except TypeError:  # a parameter that cannot be a key: made afresh
+        return _make_plans(model, spin)
+    with _PLANS_LOCK:
+        plans = _PLANS.pop(key, None)
+    if plans is None:
+        plans = _make_plans(model, spin)
+    with _PLANS_LOCK:
+        _PLANS[key] = plans  # the most recently used last
+        while len(_PLANS) > _PLANS_KEPT:
+            del _PLANS[next(iter(_PLANS))]
+    mine[model.label, spin] = plans
+    return plans
+
+
+def _make_plans(model, spin: bool) -> AuditPlans:
+    off = tuple(e for e in model.effect_names() if e not in model.effects_on)
+    exact, direct, twins = {}, {}, []
+    for eff in off:
+        plan = model.audit_plan(eff, spin)
+        if plan is None:
+            continue
+        if plan.exact is not None:
+            exact[eff] = float(plan.exact)
+        elif plan.direct is not None:
+            direct[eff] = plan.direct
         else:
-            try:
-                q0 = plan.twin.initial_state(np.asarray(res.start.sigma, float), res.start.e0, **res.start.options)
-            except InputError:
-                continue
-            starts.append(np.concatenate([res.y[0, :7], q0]))
-        twins.append((eff, plan))
-    if not twins:
-        return {}
+            twins.append((eff, plan))
     ne = len(twins)
-    zmax = max(1, max(len(p.state) for _, p in twins))
+    zmax = max([1, *(len(p.state) for _, p in twins)])
     zidx = np.zeros((ne, zmax), dtype=np.int64)
     za, zb = np.zeros((ne, zmax)), np.zeros((ne, zmax))
     nz = np.zeros(ne, dtype=np.int64)
@@ -803,19 +833,47 @@ def relative_contributions(res, n: int, plans: dict, feedback=None, stats=None, 
         zidx[j, :nz[j]] = p.state
         za[j, :nz[j]] = [r[0] for r in p.resolution]
         zb[j, :nz[j]] = [r[1] for r in p.resolution]
-    Y = np.ascontiguousarray(res.y[:n])
-    q_fb = tuple(range(model.nq)) if feedback is None else tuple(feedback)
-    fb, blk, declared = _blocks(model, q_fb)
+    fb, blk, declared = _blocks(model, tuple(model.audit_feedback()))
+    kernel_args = (np.array([p.twin.flags for _, p in twins], dtype=np.int64),
+                   np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), zidx, nz, za, zb, fb, blk, declared,
+                   max(1, len(model.limits), *(len(p.twin.limits) for _, p in twins)))
+    return AuditPlans(off, exact, direct, tuple(twins), kernel_args)
+
+
+def relative_contributions(res, n: int, plans: AuditPlans, stats=None, rows=None) -> dict:
+    """{effect: max_k |σ_on − σ_k| / max_k |σ_k|} over the first ``n`` rows of ``res``, if its model were each of
+    ``plans.twins`` (:class:`gshlab.models.base.AuditPlan`: the same state layout, the effect on; its own ``state``
+    and ``resolution``), by :func:`perturbations`; over fewer rows where the twin's run would have stopped earlier
+    (as the rerun's comparison is over the rows both runs have): ``rows`` (a dict) gets {effect: rows covered} for
+    those. A twin that refuses the run's start (InputError) is left out."""
+    from ..errors import InputError
+    from ..jit import compile_for, is_compiled
+
+    model = res.model
+    starts, keep = [], []
+    for j, (eff, plan) in enumerate(plans.twins):
+        if plan.start_as_run:
+            starts.append(res.y[0])
+        else:
+            try:
+                q0 = plan.twin.initial_state(np.asarray(res.start.sigma, float), res.start.e0, **res.start.options)
+            except InputError:
+                continue
+            starts.append(np.concatenate([res.y[0, :7], q0]))
+        keep.append(j)
+    if not keep:
+        return {}
+    twins = [plans.twins[j] for j in keep]
+    flags_on, pw_on, zidx, nz, za, zb, fb, blk, declared, nlim = plans.kernel
+    if len(keep) < len(plans.twins):
+        flags_on, pw_on, zidx, nz, za, zb = (x[keep] for x in (flags_on, pw_on, zidx, nz, za, zb))
     S, E, xdot, spin = res.controls
-    upto = np.full(ne, n, dtype=np.int64)
-    est = np.zeros(ne)
-    args = (int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise),
-            np.array([p.twin.flags for _, p in twins], dtype=np.int64),
-            np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), S, E, xdot, spin, Y,
-            np.ascontiguousarray(res.t[:n]), np.maximum(res.segment[:n], 0).astype(np.int64),
-            np.ascontiguousarray(res.stress[:n]), fb, blk, declared, zidx, nz, za, zb, np.array(starts),
-            max(1, len(model.limits), *(len(p.twin.limits) for _, p in twins)), upto, est,
-            np.zeros(COUNTERS) if stats is None else stats)
+    upto = np.full(len(twins), n, dtype=np.int64)
+    est = np.zeros(len(twins))
+    args = (int(model.kernel_id), model.param_array, int(model.flags), bool(model.piecewise), flags_on, pw_on, S, E,
+            xdot, spin, np.ascontiguousarray(res.y[:n]), np.ascontiguousarray(res.t[:n]),
+            np.maximum(res.segment[:n], 0).astype(np.int64), np.ascontiguousarray(res.stress[:n]), fb, blk, declared,
+            zidx, nz, za, zb, np.array(starts), nlim, upto, est, np.zeros(COUNTERS) if stats is None else stats)
     if not is_compiled(perturbations):  # loading the kernel is the process's first-use cost, not the audit's
         tic = time.perf_counter()
         compile_for(perturbations, args)

@@ -477,35 +477,26 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     import sys
     import time
 
-    from ..engine.audit import COUNTERS, RHS, relative_contributions
+    from ..engine.audit import COUNTERS, RHS, audit_plans, relative_contributions
     from ..scenes import allowance
 
     tic, loading = time.perf_counter(), res.stats.compile_seconds
     model = res.model
-    off = [e for e in model.effect_names() if e not in model.effects_on]
     n = len(res.t)
     if res.stopped is not None and res.stopped.kind == "limit" and n > 2:
         n -= 1  # the row at a limit is where the strain rate may diverge: no effect estimate is meaningful there
-    if not off or n < 2:
+    if len(model.effects_on) == len(model.effects) or n < 2:
         return
     reached = max(int(res.segment[n - 1]), 0) + 1  # segments are run in order: the first ones
-    spin = bool(res.controls[3][:reached].any())
-    dropped, rows, twins = {}, {}, {}
-    for eff in off:
-        plan = model.audit_plan(eff, spin)
-        if plan is None:
-            continue
-        if plan.exact is not None:
-            dropped[eff] = float(plan.exact)
-        elif plan.direct is not None:
-            dropped[eff] = _direct_contribution(res, n, plan.direct)
-        else:
-            twins[eff] = plan
-    if twins:  # a twin that refuses this start (a void ratio outside its bounds) gets no estimate
+    plans = audit_plans(model, bool(res.controls[3][:reached].any()))
+    dropped, rows = dict(plans.exact), {}
+    for eff, stress_of_rates in plans.direct.items():
+        dropped[eff] = _direct_contribution(res, n, stress_of_rates)
+    if plans.twins:  # a twin that refuses this start (a void ratio outside its bounds) gets no estimate
         counts = np.zeros(COUNTERS)
-        dropped.update(relative_contributions(res, n, twins, model.audit_feedback(), counts, rows))
+        dropped.update(relative_contributions(res, n, plans, counts, rows))
         res.stats.audit_rhs_evals = int(counts[RHS])
-    res.dropped = {eff: dropped[eff] for eff in off if eff in dropped}
+    res.dropped = {eff: dropped[eff] for eff in plans.off if eff in dropped}
     res.dropped_rows = rows
     res.stats.audit_seconds = time.perf_counter() - tic - (res.stats.compile_seconds - loading)
     if not auto:
