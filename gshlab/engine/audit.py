@@ -51,7 +51,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import kernel
+from ..errors import InputError
+from ..jit import compile_for, is_compiled, kernel
 from ..models import dispatch
 from ..tensor import k_ip_m
 from .control import ControlProblem
@@ -846,9 +847,6 @@ def relative_contributions(res, n: int, plans: AuditPlans, stats=None, rows=None
     and ``resolution``), by :func:`perturbations`; over fewer rows where the twin's run would have stopped earlier
     (as the rerun's comparison is over the rows both runs have): ``rows`` (a dict) gets {effect: rows covered} for
     those. A twin that refuses the run's start (InputError) is left out."""
-    from ..errors import InputError
-    from ..jit import compile_for, is_compiled
-
     model = res.model
     starts, keep = [], []
     for j, (eff, plan) in enumerate(plans.twins):

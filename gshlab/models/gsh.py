@@ -874,13 +874,14 @@ class GSH(Model):
     def viscous_stresses(self, D) -> np.ndarray:
         """:meth:`viscous_stress` for rows of strain rates D (n, 6): (η + η_g) dev D + (ζ + ζ_g)(tr D) I,
         η_g = γc², ζ_g = εη_g (§G5)."""
-        D = np.atleast_2d(np.asarray(D, dtype=float))
-        par = self.params
-        eta_g = par["gamma"] * par["c"] ** 2
-        tr = D[:, :3].sum(axis=1)
-        out = (par["eta"] + eta_g) * D
-        out[:, :3] += ((par["zeta"] + par["epsilon"] * eta_g - (par["eta"] + eta_g) / 3.0) * tr)[:, None]
-        return out
+        V = self.__dict__.get("_viscosity")
+        if V is None:  # the linear map D -> σ_v (Mandel, symmetric)
+            par = self.params
+            eta_g = par["gamma"] * par["c"] ** 2
+            V = (par["eta"] + eta_g) * np.eye(6)
+            V[:3, :3] += par["zeta"] + par["epsilon"] * eta_g - (par["eta"] + eta_g) / 3.0
+            self.__dict__["_viscosity"] = V
+        return np.atleast_2d(np.asarray(D, dtype=float)) @ V
 
     def viscous_stress(self, D) -> np.ndarray:
         """The viscous stress (kPa, compression positive) at the engine strain rate D: the size of the effect
