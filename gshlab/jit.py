@@ -38,7 +38,7 @@ _PACKAGE = Path(__file__).resolve().parent
 #: the parts of the package that hold kernels (the CLI, the lab layer and the plots can change without a recompile)
 _KERNEL_SOURCES = ("jit.py", "tensor.py", "models", "engine")
 #: a cold compile of the kernels one lab test needs (vw triaxial, 2-core machine): what the notice announces
-COMPILE_SECONDS = 60
+COMPILE_SECONDS = 75
 
 
 def kernel_files(root: Path | None = None) -> list[Path]:
