@@ -378,7 +378,7 @@ Scratch = namedtuple("Scratch", [
     "scale", "floor", "out", "lim", "work", "y", "ya", "yon", "yp", "f0", "f1", "fp", "D", "Dc", "Dz", "dD_prev", "DJ",
     "yJ", "Don", "dD", "J", "JV", "Vw", "wv", "V0", "M", "LU", "piv", "delta", "frc", "moving", "delta0", "rv", "zeros",
     "s_on", "qz", "qd", "qp", "qdp", "sd", "z", "zbar", "z0", "zprev", "rate0", "zb_tmp", "z_end", "zbar_end", "held",
-    "H", "lam", "s0"])
+    "H", "lam", "s0", "P", "G", "col"])
 
 
 @kernel
@@ -452,6 +452,9 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
         np.empty((6, 6)),  # H
         np.empty(6),  # lam
         np.empty(6),  # s0
+        np.zeros((nf, nf)),  # P
+        np.zeros((ne, nf)),  # G
+        np.empty(nf),  # col
     )
     _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, blk, declared, zidx,
           nz, za, zb, y0_on, upto, est, stats, arrays)
@@ -467,7 +470,7 @@ def _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, 
     nq = ny - 7
     (scale, floor, out, lim, work, y, ya, yon, yp, f0, f1, fp, D, Dc, Dz, dD_prev, DJ, yJ, Don, dD, J, JV, Vw, wv, V0,
      M, LU, piv, delta, frc, moving, delta0, rv, zeros, s_on, qz, qd, qp, qdp, sd, z, zbar, z0, zprev, rate0,
-     zb_tmp, z_end, zbar_end, held, H, lam, s0) = arrays
+     zb_tmp, z_end, zbar_end, held, H, lam, s0, P, G, col) = arrays
     _block_scales(Y, fb, blk, declared, scale, floor)
     m0 = _run_basis(Y, y0_on, fb, scale, V0, wv)
     mJ = 0
@@ -630,6 +633,7 @@ def _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, 
         for attempt in range(2):  # the second with a fresh Jacobian, where a δ grew under the aged one
             # ... so the rows wait for the growth test (where they fit; else they are recorded again if it fails)
             defer = any_moving and not fresh and last - recorded0 <= held.shape[0]
+            g_h = -1.0  # G is taken again for this piece's forcings
             if any_moving and fresh:  # J = ∂F_off/∂y by forward differences along the perturbations' directions
                 mJ = _jacobian(cp_off, y, D, f0, V0, m0, frc, delta, moving, scale, fb, Vw, wv, yp, Dc, fp, work, JV,
                                J)
@@ -659,24 +663,39 @@ def _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, 
                     m = int(min(float(MAX_SUBSTEPS), max(1.0, math.ceil(2.0 * rho * dt))))
                     h = dt / m
                     theta = 0.5 if rho * h <= 0.5 + 1e-12 else 1.0
-                    if h != lu_h:
+                    if h != lu_h:  # a sub-step δ ← P δ + G_j: P = M⁻¹(I + (1 − θ)hJ), G_j = M⁻¹ h frc_j, M = I − θhJ
                         for i in range(nf):
                             for jj in range(nf):
                                 M[i, jj] = -theta * h * J[i, jj]
                             M[i, i] += 1.0
                         lu_factor6(M, LU, piv)
+                        for jj in range(nf):
+                            for i in range(nf):
+                                rv[i] = (1.0 - theta) * h * J[i, jj]
+                            rv[jj] += 1.0
+                            lu_solve6(LU, piv, rv, col)
+                            for i in range(nf):
+                                P[i, jj] = col[i]
                         lu_h = h
+                        g_h = -1.0
+                    if h != g_h:  # the forcings are the piece's
+                        for j in range(ne):
+                            if moving[j]:
+                                for i in range(nf):
+                                    rv[i] = h * frc[j, i]
+                                lu_solve6(LU, piv, rv, G[j])
+                        g_h = h
                     for j in range(ne):
                         if not moving[j]:
                             continue
                         for it in range(m):
                             for i in range(nf):
-                                acc = delta[j, i] + h * frc[j, i]
-                                if theta < 1.0:
-                                    for jj in range(nf):
-                                        acc += (1.0 - theta) * h * J[i, jj] * delta[j, jj]
+                                acc = G[j, i]
+                                for jj in range(nf):
+                                    acc += P[i, jj] * delta[j, jj]
                                 rv[i] = acc
-                            lu_solve6(LU, piv, rv, delta[j])
+                            for i in range(nf):
+                                delta[j, i] = rv[i]
                 tau = te
                 while recorded + 1 < n and t[recorded + 1] <= tau:
                     recorded += 1
@@ -770,6 +789,32 @@ def _block_scales(Y, fb, blk, declared, scale, floor):
         for i in range(blk[b], blk[b + 1]):
             scale[i] = size
         floor[b] = 0.1 * size
+
+
+@kernel(counted=False)
+def linear_contribution(t, eps, sig, V):
+    """max_k |V D_k| / max_k |σ_k| over the rows, D_k the mean strain rate of the row interval that ends at row k
+    (0 over an interval without time; the start row takes the first interval's), V a symmetric 6x6 map (Mandel):
+    the relative contribution of a stress linear in the strain rate that is not fed back."""
+    top = 0.0
+    for k in range(t.size):
+        acc = 0.0
+        for i in range(6):
+            acc += sig[k, i] * sig[k, i]
+        top = max(top, acc)
+    big = 0.0
+    for k in range(1, t.size):
+        dt = t[k] - t[k - 1]
+        if not dt > 0.0:
+            continue
+        acc = 0.0
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += V[i, j] * (eps[k, j] - eps[k - 1, j]) / dt
+            acc += s * s
+        big = max(big, acc)
+    return math.sqrt(big / top) if top > 0.0 else 0.0
 
 
 class AuditPlans(NamedTuple):

@@ -408,14 +408,15 @@ class Model:
 class AuditPlan:
     """How the audit estimates a left-out effect (:meth:`Model.audit_plan`). ``exact``: the contribution is known
     without computing (0 where the effect's terms vanish on this run); ``direct``: a closed form, rows of strain
-    rates D (n, 6) -> the stress (n, 6) the effect adds without being fed back (the relative contribution is its
-    largest size against the largest stress); else ``twin``, the model with the effect on, whose difference is
+    rates D (n, 6) -> the stress (n, 6) the effect adds without being fed back, or, where that stress is linear in
+    D, its symmetric 6x6 map V (σ = V D, Mandel; computed in a kernel) (the relative contribution is its largest
+    size against the largest stress); else ``twin``, the model with the effect on, whose difference is
     propagated along the recorded run, with ``state``, the indices into q of the state the effect owns (the run
     without it does not evolve them), and ``resolution``, (a, b) per index: that state matters on the scale
     a + b |D|; ``start_as_run`` below."""
 
     exact: float | None = None
-    direct: Callable | None = None
+    direct: "Callable | np.ndarray | None" = None
     twin: "Model | None" = None
     state: tuple = ()
     resolution: tuple = ()

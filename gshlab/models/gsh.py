@@ -859,7 +859,7 @@ class GSH(Model):
         if effect == "viscosity":
             if par["eta"] == 0.0 and par["zeta"] == 0.0 and par["gamma"] * par["c"] ** 2 == 0.0:
                 return AuditPlan(exact=0.0)
-            return AuditPlan(direct=self.viscous_stresses)
+            return AuditPlan(direct=self.viscosity_map())
         if effect == "ext_alpha1" and par["alpha1"] == 0.0:
             return AuditPlan(exact=0.0)
         if effect == "tg_dynamic":
@@ -871,17 +871,21 @@ class GSH(Model):
         """The elastic strain, and T_g in the dynamic mode (the stiffness void ratio e_s never changes)."""
         return tuple(range(7 if "tg_dynamic" in self.effects_on else 6))
 
-    def viscous_stresses(self, D) -> np.ndarray:
-        """:meth:`viscous_stress` for rows of strain rates D (n, 6): (η + η_g) dev D + (ζ + ζ_g)(tr D) I,
-        η_g = γc², ζ_g = εη_g (§G5)."""
+    def viscosity_map(self) -> np.ndarray:
+        """The viscous stress's linear map V (Mandel, symmetric): σ_v = V D = (η + η_g) dev D + (ζ + ζ_g)(tr D) I,
+        η_g = γc², ζ_g = εη_g (§G5); made once per model."""
         V = self.__dict__.get("_viscosity")
-        if V is None:  # the linear map D -> σ_v (Mandel, symmetric)
+        if V is None:
             par = self.params
             eta_g = par["gamma"] * par["c"] ** 2
             V = (par["eta"] + eta_g) * np.eye(6)
             V[:3, :3] += par["zeta"] + par["epsilon"] * eta_g - (par["eta"] + eta_g) / 3.0
             self.__dict__["_viscosity"] = V
-        return np.atleast_2d(np.asarray(D, dtype=float)) @ V
+        return V
+
+    def viscous_stresses(self, D) -> np.ndarray:
+        """:meth:`viscous_stress` for rows of strain rates D (n, 6) (:meth:`viscosity_map`)."""
+        return np.atleast_2d(np.asarray(D, dtype=float)) @ self.viscosity_map()
 
     def viscous_stress(self, D) -> np.ndarray:
         """The viscous stress (kPa, compression positive) at the engine strain rate D: the size of the effect

@@ -548,7 +548,12 @@ def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model
 
 def _direct_contribution(res, n: int, stress_of_rates) -> float:
     """max_k |σ_effect(D_k)| / max_k |σ_k| for a stress the effect adds without being fed back, D_k the mean strain
-    rate of the row interval that ends at row k (the start row takes the first interval's: the same maximum)."""
+    rate of the row interval that ends at row k (the start row takes the first interval's: the same maximum);
+    ``stress_of_rates`` a function of rows of D or a linear map (gshlab.models.base.AuditPlan)."""
+    if isinstance(stress_of_rates, np.ndarray):
+        from ..engine.audit import linear_contribution
+
+        return float(linear_contribution(res.t[:n], res.strain[:n], res.stress[:n], stress_of_rates))
     t, eps = res.t[:n], res.strain[:n]
     dt = t[1:] - t[:-1]
     dt[dt <= 0.0] = np.inf
