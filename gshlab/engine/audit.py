@@ -10,10 +10,11 @@ mixed control answers the effect: in a stress-controlled test the strain rate ch
 evaluated at the recorded states, and J = ∂F_off/∂y the linearised response that makes the difference decay (a
 relaxing state, fading memory) or grow (dense sand sheared undrained). ``z`` is the state the effect owns and the
 run without it does not evolve (intergranular strain h, a dynamic granular temperature T_g): it is integrated along
-the path with the twin's own state rates at the twin's own strain rate (exponential Euler per component, so a stiff
-T_g is followed as it settles; that strain rate and z are made consistent by up to four fixed-point passes per
-piece), and the forcing of a piece is taken at z's mean over it. The relative contribution is then
-max_k |σ_on(y_k + δ_k ⊕ z_k) − σ_k| / max_k |σ_k| over the output rows, as the rerun would measure it.
+the path with the twin's own state rates at the twin's own strain rate (exponential Euler per component, its rate
+constant from the secant along the state's own motion, so a stiff T_g is followed as it settles; that strain rate
+and z are made consistent by up to four fixed-point passes per piece), and the forcing of a piece is taken at z's
+mean over it. The relative contribution is then max_k |σ_on(y_k + δ_k ⊕ z_k) − σ_k| / max_k |σ_k| over the
+output rows, as the rerun would measure it.
 
 Cost: the recorded path is cut into **pieces**: whole output rows of one segment while the state changes by at most
 :data:`WINDOW` (relative to its largest size over the run), shorter where the effect's own state moves by more than
@@ -28,8 +29,9 @@ the directions it was taken along (by :data:`OFF_SPAN`); and a piece over which 
 :data:`GROWTH` times what its start and forcing explain is done again with a fresh one (near a flow surface J
 changes faster than the state, and a piece can span a whole segment whose state hardly moves). δ is advanced over
 a piece by the trapezoidal rule in sub-steps with |h λ| ≤ 1/2 (λ bounded by the scaled ∞-norm of J), implicit
-Euler where even 64 sub-steps cannot resolve a stiff mode (which has then decayed anyway). The run's own rhs count
-is the yardstick: the audit's (``audit_rhs_evals``) is below it on every lab scene's standard test.
+Euler where even 64 sub-steps cannot resolve a stiff mode (which has then decayed anyway); a sub-step is one product
+with that step's propagator, δ ← P δ + G_j, P and G_j taken again only when h, J or the piece changes. The run's
+own rhs count is the yardstick: the audit's (``audit_rhs_evals``) is below it on every lab scene's standard test.
 
 Where the linearisation cannot hold: near a flow surface (the mixed control's |b|_m → 1, gshlab.engine.control)
 an infinitesimal change of state changes the strain rate without bound, so a first-order perturbation says
