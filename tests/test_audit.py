@@ -160,3 +160,34 @@ def test_bench_writes_the_audit_table_without_nan(cli, tmp_path):
     df = pd.read_csv(tmp_path / "a.csv")
     assert {"estimate", "rerun", "within_bounds", "audit_seconds", "seconds_all"} <= set(df.columns)
     assert df.loc[df.effect == "viscosity", "rerun"].isna().all()  # never fed back: no rerun, an empty cell
+
+
+def test_the_plans_belong_to_the_model_s_parameters_and_effects():
+    """audit_plans is made once per kind of model, label, parameters, effects and spin: the same for a model built
+    again, another for other parameters (ext_alpha1 with alpha1 = 0 adds nothing: an exact zero; else a twin) or
+    other effects."""
+    from gshlab.engine.audit import audit_plans
+    from gshlab.tests_lab.common import build_model
+
+    a, b = (build_model("gsh", "karlsruhe", {}, None) for _ in range(2))
+    assert audit_plans(a, False) is audit_plans(b, False)
+    assert audit_plans(a, False).exact.get("ext_alpha1") == 0.0
+    other = build_model("gsh", "karlsruhe", {"alpha1": 0.1}, None)
+    assert "ext_alpha1" in dict(audit_plans(other, False).twins)
+    fewer = build_model("gsh", "karlsruhe", {}, ["elasticity", "relaxation", "tg_stationary"])
+    assert "density" in dict(audit_plans(fewer, False).twins) and "density" not in audit_plans(a, False).off
+
+
+def test_a_linear_direct_stress_is_estimated_as_its_map_says():
+    """The viscous stress's estimate from its linear map (a kernel) equals the one from the rows of stress the model
+    computes with NumPy (strain cycles: the rate turns at every reversal)."""
+    from gshlab.tests_lab.common import _direct_contribution
+
+    from gshlab.studies.audit_check import quiet_run
+
+    r = quiet_run("cyclic", dict(K, model="gsh", amplitude=3e-5, drained=True, cycles=1))
+    n = len(r.t)
+    viscous = r.model.audit_plan("viscosity", False).direct
+    assert viscous.shape == (6, 6)
+    by_map = _direct_contribution(r, n, viscous)
+    assert by_map > 0.0 and by_map == pytest.approx(_direct_contribution(r, n, r.model.viscous_stresses), rel=1e-12)
