@@ -268,7 +268,7 @@ def kernel(fn=None, *, inline: bool = False, counted: bool = True):
         return lambda f: kernel(f, inline=inline, counted=counted)
     if _njit is None:
         return fn
-    options = {} if counted else {"_nrt": False}
+    options = {} if counted or not _UNCOUNTED else {"_nrt": False}
     disp = _njit(nogil=True, error_model="numpy", inline="always" if inline else "never", **options)(fn)
     disp._cache = _Cache(fn)  # what cache=True does, with the cache above
     _KERNELS.add(disp)
@@ -298,6 +298,7 @@ def backend() -> str:
 
 
 # ---------------------------------------------------------------------------------------------- stack scratch
+_UNCOUNTED = True  # kernel(counted=False) is honoured (the stack scratch below could be made)
 def _stack_array(shape):
     """A kernel's scratch float array of the fixed ``shape`` on its own stack frame (no allocation, no reference
     count; valid until the kernel returns: never return it or keep it). Called from Python (the pure-Python path,
@@ -309,10 +310,15 @@ def _stack_array(shape):
 
     if _njit is None:
         return scratch
-    from numba import types
-    from numba.core import cgutils
-    from numba.core.extending import _Intrinsic
-    from numba.np.arrayobj import make_array, populate_array
+    try:  # numba's internals: where they moved, the kernels count references and allocate their scratch
+        from numba import types
+        from numba.core import cgutils
+        from numba.core.extending import _Intrinsic
+        from numba.np.arrayobj import make_array, populate_array
+    except ImportError:
+        global _UNCOUNTED
+        _UNCOUNTED = False
+        return _njit(inline="always")(scratch)
 
     class StackArray(_Intrinsic):
         """numba's intrinsic, callable from Python too (a kernel's ``py_func``)."""
