@@ -191,3 +191,19 @@ def test_a_linear_direct_stress_is_estimated_as_its_map_says():
     assert viscous.shape == (6, 6)
     by_map = _direct_contribution(r, n, viscous)
     assert by_map > 0.0 and by_map == pytest.approx(_direct_contribution(r, n, r.model.viscous_stresses), rel=1e-12)
+
+
+def test_the_walk_unpacks_its_arrays_in_the_order_scratch_names_them():
+    """perturbations builds Scratch by name; _walk unpacks it by position: a swapped name there would hand one
+    array of the same shape to the other silently."""
+    import ast
+    import inspect
+    import textwrap
+
+    from gshlab.engine import audit
+
+    fn = getattr(audit._walk, "py_func", audit._walk)
+    tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+    unpack = next(node for node in ast.walk(tree) if isinstance(node, ast.Assign)
+                  and isinstance(node.value, ast.Name) and node.value.id == "arrays")
+    assert [t.id for t in unpack.targets[0].elts] == list(audit.Scratch._fields)

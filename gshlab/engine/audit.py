@@ -46,7 +46,6 @@ and the estimate is only as good as that interpolation.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections import namedtuple
 from typing import NamedTuple
@@ -56,6 +55,7 @@ import numpy as np
 from ..errors import InputError
 from ..jit import compile_for, is_compiled, kernel
 from ..models import dispatch
+from ..models.base import ModelCache
 from ..tensor import k_ip_m
 from .control import ControlProblem
 from .linalg import lu_factor6, lu_solve6
@@ -402,61 +402,61 @@ def perturbations(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin
     nq = ny - 7
     zmax = zidx.shape[1]
     arrays = Scratch(
-        np.empty(nf),  # scale
-        np.empty(blk.size - 1),  # floor
-        np.zeros((ne, n)),  # out
-        np.empty((2, nlim)),  # lim
-        make_work(nq),  # work
-        np.empty(ny),  # y
-        np.empty(ny),  # ya
-        np.empty(ny),  # yon
-        np.empty(ny),  # yp
-        np.empty(ny),  # f0
-        np.empty(ny),  # f1
-        np.empty(ny),  # fp
-        np.zeros(6),  # D
-        np.zeros(6),  # Dc
-        np.zeros(6),  # Dz
-        np.zeros(6),  # dD_prev
-        np.zeros(6),  # DJ
-        np.zeros(ny),  # yJ
-        np.zeros((ne, 6)),  # Don
-        np.zeros((ne, 6)),  # dD
-        np.zeros((nf, nf)),  # J
-        np.zeros((nf, nf)),  # JV
-        np.zeros((nf, nf)),  # Vw
-        np.zeros(nf),  # wv
-        np.zeros((nf, nf)),  # V0
-        np.zeros((nf, nf)),  # M
-        np.zeros((nf, nf)),  # LU
-        np.zeros(nf, dtype=np.int64),  # piv
-        np.zeros((ne, nf)),  # delta
-        np.zeros((ne, nf)),  # frc
-        np.zeros(ne, dtype=np.bool_),  # moving
-        np.zeros((ne, nf)),  # delta0
-        np.empty(nf),  # rv
-        np.zeros(nf),  # zeros
-        np.empty(6),  # s_on
-        np.empty(nq),  # qz
-        np.empty(nq),  # qd
-        np.empty(nq),  # qp
-        np.empty(nq),  # qdp
-        np.empty(6),  # sd
-        np.zeros((ne, zmax)),  # z
-        np.zeros((ne, zmax)),  # zbar
-        np.empty(zmax),  # z0
-        np.empty(zmax),  # zprev
-        np.empty(zmax),  # rate0
-        np.empty(zmax),  # zb_tmp
-        np.zeros((ne, zmax)),  # z_end
-        np.zeros((ne, zmax)),  # zbar_end
-        np.empty((min(n, HELD_ROWS), ne, nf)),  # held
-        np.empty((6, 6)),  # H
-        np.empty(6),  # lam
-        np.empty(6),  # s0
-        np.zeros((nf, nf)),  # P
-        np.zeros((ne, nf)),  # G
-        np.empty(nf),  # col
+        scale=np.empty(nf),
+        floor=np.empty(blk.size - 1),
+        out=np.zeros((ne, n)),
+        lim=np.empty((2, nlim)),
+        work=make_work(nq),
+        y=np.empty(ny),
+        ya=np.empty(ny),
+        yon=np.empty(ny),
+        yp=np.empty(ny),
+        f0=np.empty(ny),
+        f1=np.empty(ny),
+        fp=np.empty(ny),
+        D=np.zeros(6),
+        Dc=np.zeros(6),
+        Dz=np.zeros(6),
+        dD_prev=np.zeros(6),
+        DJ=np.zeros(6),
+        yJ=np.zeros(ny),
+        Don=np.zeros((ne, 6)),
+        dD=np.zeros((ne, 6)),
+        J=np.zeros((nf, nf)),
+        JV=np.zeros((nf, nf)),
+        Vw=np.zeros((nf, nf)),
+        wv=np.zeros(nf),
+        V0=np.zeros((nf, nf)),
+        M=np.zeros((nf, nf)),
+        LU=np.zeros((nf, nf)),
+        piv=np.zeros(nf, dtype=np.int64),
+        delta=np.zeros((ne, nf)),
+        frc=np.zeros((ne, nf)),
+        moving=np.zeros(ne, dtype=np.bool_),
+        delta0=np.zeros((ne, nf)),
+        rv=np.empty(nf),
+        zeros=np.zeros(nf),
+        s_on=np.empty(6),
+        qz=np.empty(nq),
+        qd=np.empty(nq),
+        qp=np.empty(nq),
+        qdp=np.empty(nq),
+        sd=np.empty(6),
+        z=np.zeros((ne, zmax)),
+        zbar=np.zeros((ne, zmax)),
+        z0=np.empty(zmax),
+        zprev=np.empty(zmax),
+        rate0=np.empty(zmax),
+        zb_tmp=np.empty(zmax),
+        z_end=np.zeros((ne, zmax)),
+        zbar_end=np.zeros((ne, zmax)),
+        held=np.empty((min(n, HELD_ROWS), ne, nf)),
+        H=np.empty((6, 6)),
+        lam=np.empty(6),
+        s0=np.empty(6),
+        P=np.zeros((nf, nf)),
+        G=np.zeros((ne, nf)),
+        col=np.empty(nf),
     )
     _walk(mid, par, flags_off, pw_off, flags_on, pw_on, S, E, xdot, spin, Y, t, rowseg, sig, fb, blk, declared, zidx,
           nz, za, zb, y0_on, upto, est, stats, arrays)
@@ -830,32 +830,13 @@ class AuditPlans(NamedTuple):
     kernel: tuple  #: the twins' arguments of :func:`perturbations` (flags_on .. nz, za, zb, fb, blk, declared, nlim)
 
 
-_PLANS: dict = {}
-_PLANS_KEPT = 32
-_PLANS_LOCK = threading.Lock()
+_PLANS = ModelCache("_audit_plans")
 
 
 def audit_plans(model, spin: bool) -> AuditPlans:
     """The :class:`AuditPlans` of ``model`` (``spin``: the path turns the material), made once per kind of model,
-    label, parameters, effects and ``spin`` in a process (a lab run builds its model afresh each time)."""
-    mine = model.__dict__.setdefault("_audit_plans", {})
-    if (model.label, spin) in mine:
-        return mine[model.label, spin]
-    try:
-        key = (type(model), model.label, tuple(model.params.items()), model.effects_on, spin)
-        hash(key)
-    except TypeError:  # a parameter that cannot be a key: made afresh
-        return _make_plans(model, spin)
-    with _PLANS_LOCK:
-        plans = _PLANS.pop(key, None)
-    if plans is None:
-        plans = _make_plans(model, spin)
-    with _PLANS_LOCK:
-        _PLANS[key] = plans  # the most recently used last
-        while len(_PLANS) > _PLANS_KEPT:
-            del _PLANS[next(iter(_PLANS))]
-    mine[model.label, spin] = plans
-    return plans
+    label, parameters, effects and ``spin`` in a process (:class:`gshlab.models.base.ModelCache`)."""
+    return _PLANS.get(model, spin, (model.effects_on, spin), lambda: _make_plans(model, spin))
 
 
 def _make_plans(model, spin: bool) -> AuditPlans:

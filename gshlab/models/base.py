@@ -331,21 +331,14 @@ class Model:
         """This model with ``effect`` switched on too (an effect that stands in for it switched off), the same
         parameters and state layout; made once per kind of model, label, parameters and effects in a process (a
         lab run builds its models afresh: its twins are those of the previous run with the same model)."""
-        mine = self.__dict__.setdefault("_twins", {})
-        if (self.label, effect) in mine:
-            return mine[self.label, effect]
         effects = frozenset(self.effects_with(effect))
-        key = (type(self), self.label, tuple(self.params.items()), effects)
-        with _TWINS_LOCK:  # sweeps may run in threads
-            twin = _TWINS.pop(key, None)
-            if twin is None:
-                twin = type(self)(self.params, effects=sorted(effects))
-                twin.label = self.label
-            _TWINS[key] = twin  # the most recently used last
-            while len(_TWINS) > _TWINS_KEPT:
-                del _TWINS[next(iter(_TWINS))]
-        mine[self.label, effect] = twin
-        return twin
+
+        def make():
+            twin = type(self)(self.params, effects=sorted(effects))
+            twin.label = self.label
+            return twin
+
+        return _TWINS.get(self, effect, effects, make)
 
     def audit_feedback(self) -> tuple[int, ...]:
         """Indices into q of the state the rate form reads with the switched-on effects: the components whose
@@ -425,10 +418,41 @@ class AuditPlan:
     start_as_run: bool = False
 
 
-#: audit twins by (kind of model, label, parameters, effects), the least recently used dropped beyond _TWINS_KEPT
-_TWINS: dict = {}
-_TWINS_KEPT = 32
-_TWINS_LOCK = threading.Lock()
+class ModelCache:
+    """Values made once per kind of model, label and parameters (and ``shared``, the rest of what they depend on) in
+    a process: a lab run builds its models afresh, and finds what the previous run with the same model made. Each
+    model also keeps its own by label and ``own`` (a relabelled model is another one); the least recently used are
+    dropped beyond ``kept``; behind a lock (sweeps may run in threads). A model whose parameters cannot be a key
+    gets its value made afresh."""
+
+    def __init__(self, slot: str, kept: int = 32):
+        self.slot, self.kept = slot, kept
+        self.items: dict = {}
+        self.lock = threading.Lock()
+
+    def get(self, model: "Model", own, shared, make: Callable):
+        mine = model.__dict__.setdefault(self.slot, {})
+        if (model.label, own) in mine:
+            return mine[model.label, own]
+        try:
+            key = (type(model), model.label, tuple(model.params.items()), shared)
+            hash(key)
+        except TypeError:
+            return make()
+        with self.lock:
+            value = self.items.pop(key, None)
+        if value is None:
+            value = make()
+        with self.lock:
+            self.items[key] = value  # the most recently used last
+            while len(self.items) > self.kept:
+                del self.items[next(iter(self.items))]
+        mine[model.label, own] = value
+        return value
+
+
+#: audit twins by (kind of model, label, parameters, the twin's effects)
+_TWINS = ModelCache("_twins")
 
 
 def limit_state(lode_deg: float, p: float, ratio: float, flow: np.ndarray, normal: np.ndarray) -> dict:
