@@ -325,51 +325,113 @@ def _pi_xy(d1, d2, d3):
     return (np.asarray(d2) - np.asarray(d3)) / np.sqrt(2.0), (2 * np.asarray(d1) - d2 - d3) / np.sqrt(6.0)
 
 
-def yield_figure(df, flows: dict | None = None, title: str = ""):
-    """Limit surfaces in the deviatoric plane (σ_s/p, all six sectors), with flow directions at the limit, and the
-    Mohr-Coulomb angle, flow angle and dilatancy over the Lode angle."""
+#: line style of each limit surface in the yield figure
+SURFACE_LINE = {"stability": ":", "flow": "-", "bound": "-"}
+
+
+def _ticker():
+    import matplotlib.ticker as ticker
+
+    return ticker
+
+
+def _deviatoric_loop(g):
+    """The closed loop of a limit surface in the deviatoric plane (all six sectors) from its rows over 0…60°."""
+    th = np.radians(g["lode_deg"].to_numpy())
+    r = g["ratio_s"].to_numpy()
+    unit = np.sqrt(2.0 / 3.0) * np.array([np.cos(th), np.cos(th - 2 * np.pi / 3), np.cos(th + 2 * np.pi / 3)])
+    dev = r * unit  # σ_s/p times the unit deviator, per Lode angle
+    pts = np.vstack([np.c_[_pi_xy(dev[a], dev[b], dev[c])] for a, b, c in
+                     ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))])
+    loop = pts[np.argsort(np.arctan2(pts[:, 1], pts[:, 0]))]
+    return np.vstack([loop, loop[:1]]), dev
+
+
+def yield_figure(df, flows: dict | None = None, title: str = "", first: dict | None = None):
+    """Limit surfaces in the deviatoric plane (σ_s/p, all six sectors; one loop per model, surface and p) with flow
+    directions on them; beside it the Mohr–Coulomb angle, the flow angle to the normal and the dilatancy — against
+    p in triaxial compression (solid) and extension (dashed) when there are several p, else against the Lode
+    angle. ``flows``: {(model, surface, p): [(lode_deg, unit flow direction)]}; ``first``: {(model, surface, p):
+    Lode angles where that surface is the first the stress reaches} — a surface drawn thin where another comes
+    first."""
     plt = _plt()
-    fig = plt.figure(figsize=(13, 8.5))
+    fig = plt.figure(figsize=(14, 9))
     ax0 = fig.add_subplot(1, 2, 1)
     axs = [fig.add_subplot(3, 2, k) for k in (2, 4, 6)]
-    perms = [(0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)]
-    for k, (model, g) in enumerate(_groups(df)):
+    ps = sorted(df["p"].unique())
+    against_p = len(ps) > 1
+    first = first or {}
+    models = list(dict.fromkeys(df["model"]))
+    for k, model in enumerate(models):
         st = _style(model, k)
-        th = np.radians(g["lode_deg"].to_numpy())
-        r = g["ratio_s"].to_numpy()
-        unit = np.sqrt(2.0 / 3.0) * np.array([np.cos(th), np.cos(th - 2 * np.pi / 3), np.cos(th + 2 * np.pi / 3)])
-        dev = r * unit  # σ_s/p times the unit deviator, per Lode angle
-        pts = []
-        for pm in perms:
-            x, y = _pi_xy(dev[pm[0]], dev[pm[1]], dev[pm[2]])
-            pts.append(np.c_[x, y])
-        pts = np.vstack(pts)
-        ang = np.arctan2(pts[:, 1], pts[:, 0])
-        order = np.argsort(ang)
-        loop = np.vstack([pts[order], pts[order][:1]])
-        ax0.plot(loop[:, 0], loop[:, 1], label=model, **st)
-        if flows and model in flows:
-            for (i, d) in flows[model]:
-                x0, y0 = _pi_xy(dev[0][i], dev[1][i], dev[2][i])
-                dx, dy = _pi_xy(d[0], d[1], d[2])
-                nrm = np.hypot(dx, dy)
-                if nrm > 0:
-                    ax0.annotate("", xy=(x0 + 0.25 * dx / nrm, y0 + 0.25 * dy / nrm), xytext=(x0, y0),
-                                 arrowprops=dict(arrowstyle="->", color=st["color"], lw=1.2))
-        axs[0].plot(g["lode_deg"], g["phi_mc_deg"], **st)
-        axs[1].plot(g["lode_deg"], g["flow_angle_deg"], **st)
-        axs[2].plot(g["lode_deg"], g["dilatancy"], **st)
+        for surface, gs in df[df["model"] == model].groupby("surface", sort=False):
+            ls = SURFACE_LINE.get(surface, "-")
+            label = f"{model} {surface}"
+            at = sorted(gs["p"].unique())
+            for j, (p, g) in enumerate(gs.groupby("p")):
+                if surface != "flow" and p not in (at[0], at[-1]):
+                    continue  # the surfaces that hardly move with p: their loops at the lowest and highest p
+                loop, dev = _deviatoric_loop(g)
+                fade = 1.0 - 0.6 * ps.index(p) / max(len(ps) - 1, 1)
+                ax0.plot(loop[:, 0], loop[:, 1], ls=ls, lw=1.6 * fade + 0.4, alpha=0.35 + 0.65 * fade,
+                         label=label if not j else None, **st)
+                if surface == "flow" and against_p:  # p on the left, where no arrows are drawn
+                    mid = len(g) // 2
+                    x, y = _pi_xy(dev[0][mid], dev[1][mid], dev[2][mid])
+                    ax0.text(-abs(x) + 0.02, y, f"{p:g}", fontsize=7, color=st["color"], va="center")
+                for th, d in (flows or {}).get((model, surface, p), [])[::3] if not j else ():
+                    i = int(np.flatnonzero(g["lode_deg"].to_numpy() == th)[0])
+                    x0, y0 = _pi_xy(dev[0][i], dev[1][i], dev[2][i])
+                    dx, dy = _pi_xy(d[0] - d[:3].mean(), d[1] - d[:3].mean(), d[2] - d[:3].mean())
+                    nrm = np.hypot(dx, dy)
+                    if nrm > 0:
+                        ax0.annotate("", xy=(x0 + 0.2 * dx / nrm, y0 + 0.2 * dy / nrm), xytext=(x0, y0),
+                                     arrowprops=dict(arrowstyle="->", color=st["color"], lw=1.0))
+            if against_p:
+                for th, tag, marker in ((0.0, "compression", "o"), (60.0, "extension", "s")):
+                    g = gs[gs["lode_deg"] == th].sort_values("p")
+                    if not len(g):
+                        continue
+                    x = g["p"].to_numpy()
+                    on = np.array([th in first.get((model, surface, p), (th,)) for p in x])
+                    for a, col in zip(axs, ("phi_mc_deg", "flow_angle_deg", "dilatancy")):
+                        y = g[col].to_numpy()
+                        a.plot(x, y, ls="-" if th == 0.0 else "--", lw=0.8, alpha=0.5, **st)
+                        a.plot(x[on], y[on], ls="none", marker=marker, ms=5,
+                               label=f"{label}, {tag}" if col == "phi_mc_deg" else None, **st)
+                        a.plot(x[~on], y[~on], ls="none", marker=marker, ms=5, mfc="none", **st)
+                    if th == 0.0:
+                        axs[0].annotate(label, (x[-1], g["phi_mc_deg"].iloc[-1]), xytext=(4, 0),
+                                        textcoords="offset points", fontsize=7, color=st["color"], va="center")
+            else:
+                g = gs.sort_values("lode_deg")
+                for a, col in zip(axs, ("phi_mc_deg", "flow_angle_deg", "dilatancy")):
+                    a.plot(g["lode_deg"], g[col], ls=ls, label=label if col == "phi_mc_deg" else None, **st)
     for ang_deg, name in ((90, "σ_1 (axial)"), (210, "σ_2"), (330, "σ_3")):
         a = np.radians(ang_deg)
         ax0.plot([0, 1.6 * np.cos(a)], [0, 1.6 * np.sin(a)], color="0.6", lw=0.7, ls=":")
         ax0.text(1.65 * np.cos(a), 1.65 * np.sin(a), name, ha="center", va="center", fontsize=9, color="0.4")
     ax0.set_aspect("equal")
+    where = f"p = {', '.join(f'{p:g}' for p in ps)} kPa" + (" (GSH's flow loops labelled with p)" if against_p else "")
     ax0.set(xlabel="deviatoric plane, (σ_2 − σ_3)/(√2 p) [-]", ylabel="(2σ_1 − σ_2 − σ_3)/(√6 p) [-]",
-            title="limit surfaces (σ_s/p) and flow directions at the limit")
-    ax0.legend(loc="upper left")
-    axs[0].set(ylabel="Mohr-Coulomb angle φ [°]")
-    axs[1].set(ylabel="flow angle to normal [°]")
-    axs[2].set(xlabel="Lode angle θ [°] (0 = compression, 60 = extension)", ylabel="dilatancy −dε_v/dε_q [-]")
+            title=f"limit surfaces (σ_s/p) and flow directions on them\n{where}")
+    ax0.legend(loc="upper left", fontsize=8)
+    if against_p:
+        axs[0].set(ylabel="Mohr–Coulomb angle φ [°]",
+                   title="against p: ● compression, ■ extension; open: another surface comes first")
+        axs[1].set(ylabel="flow angle to normal [°]")
+        axs[2].set(xlabel="mean stress p [kPa]", ylabel="dilatancy −dε_v/dε_q [-]")
+        for a in axs:
+            if ps[-1] > 4.0 * ps[0]:
+                a.set_xscale("log")
+                a.xaxis.set_minor_locator(_ticker().NullLocator())
+            a.set_xticks(ps, [f"{p:g}" for p in ps])
+            a.set_xlim(ps[0] / 1.15 if ps[-1] > 4.0 * ps[0] else None, ps[-1] * 1.6)
+    else:
+        axs[0].set(ylabel="Mohr–Coulomb angle φ [°]")
+        axs[1].set(ylabel="flow angle to normal [°]")
+        axs[2].set(xlabel="Lode angle θ [°] (0 = compression, 60 = extension)", ylabel="dilatancy −dε_v/dε_q [-]")
+        axs[0].legend(fontsize=8)
     return _finish(fig, [ax0, *axs], title)
 
 

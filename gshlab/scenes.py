@@ -105,8 +105,10 @@ _add(Scene("moduli", "small-strain moduli: infinitesimal probes of the rate equa
            why=dict(WHY, elasticity="elastic probes: GSH's stiffness is the Hessian of its energy, relaxation plays "
                                     "no part", relaxation="probes at a fixed state: no relaxation",
                     base="probes of the rate equation L:D + N|D| at the state")))
-_add(Scene("yield", "limit surface and flow direction at the limit", on=_PROBE,
-           why=dict(WHY, elasticity="the Coulomb cone of GSH's energy (PHYSICS §G3)",
+_add(Scene("yield", "limit surfaces and the flow direction on them", on=QUASISTATIC,
+           why=dict(WHY, elasticity="the stability cone of GSH's energy (PHYSICS §G3)",
+                    relaxation="GSH's flow surface |H⁻¹Λ|_ε = 1 is that of the transient elasticity the lab tests "
+                               "run (stationary T_g), with the same effects",
                     base="the bound surface |L⁻¹:N| = 1")))
 _add(Scene("run", "a user path from a TOML file with spin: the models' default effects", why=WHY,
            allowance=dict(_ALLOW)))

@@ -99,7 +99,7 @@ def test_yield_table_columns_and_matsuoka_nakai_at_the_critical_state(cli, tmp_p
                          tmp_path / "y.csv", "--plot", tmp_path / "y.png")
     assert code == 0, err
     df = pd.read_csv(tmp_path / "y.csv")
-    assert list(df.columns[:8]) == YIELD_COLUMNS
+    assert list(df.columns[:len(YIELD_COLUMNS)]) == YIELD_COLUMNS
     assert df.phi_mc_deg.iloc[0] == pytest.approx(30.0, abs=1e-6)
     assert df.phi_mc_deg.iloc[-1] == pytest.approx(30.0, abs=1e-6)
     assert np.abs(df.dilatancy).max() < 1e-6  # tr D = 0 at the critical state
@@ -274,4 +274,4 @@ def test_python_api_moduli_and_yield_surface_mirror_the_cli(cli):
                          "--csv", "-")
     assert np.allclose(pd.read_csv(StringIO(out))[MODULI_COLUMNS[1:]].to_numpy(), df[MODULI_COLUMNS[1:]].to_numpy())
     y = gshlab.yield_surface(model="vw,kolymbas", p=150.0, lode_angles=5)
-    assert list(y.columns[:8]) == YIELD_COLUMNS and len(y) == 10 and np.allclose(y.p, 150.0)
+    assert list(y.columns[:len(YIELD_COLUMNS)]) == YIELD_COLUMNS and len(y) == 10 and np.allclose(y.p, 150.0)

@@ -107,6 +107,6 @@ def test_printed_tables_name_their_units(cli):
     header = out.splitlines()[0]
     assert "E_v [MPa]" in header and "sig_v [kPa]" in header and "nu_vh" in header
     code, out, err = cli("yield", "--model", "vw", "--lode-angles", "2")
-    assert "phi_mc_deg [°]" in out.splitlines()[0] and "q [kPa]" in out.splitlines()[0]
+    assert "phi_tc_deg [°]" in out.splitlines()[0] and "p [kPa]" in out.splitlines()[0]
     t = printed_table(pd.DataFrame({"eps_a": [0.01], "E50": [2.5e4], "p": [100.0]}))
     assert t.split() == ["eps_a", "[%]", "E50", "[MPa]", "p", "[kPa]", "1", "25", "100"]

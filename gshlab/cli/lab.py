@@ -93,11 +93,14 @@ def summary(test, run, df, verbose: bool) -> str:
     """The lines a user reads first: per model the headline numbers (or the probe's table), with their units."""
     from ..tests_lab.units import printed_table
 
-    if test.figure in ("moduli", "yield"):
+    if test.figure == "yield":
+        from ..tests_lab.probes import yield_summary
+
+        return yield_summary(df, run)
+    if test.figure == "moduli":
         cols = list(df.columns)
-        if test.figure == "moduli":
-            cols = ["model", "sig_v", "sig_h", "E_v", "E_h", "G_vh", "G_hh", "nu_vh", "nu_hv", "nu_hh"]
-            cols += [c for c in df.columns if c.startswith("KJ_")]
+        cols = ["model", "sig_v", "sig_h", "E_v", "E_h", "G_vh", "G_hh", "nu_vh", "nu_hv", "nu_hh"]
+        cols += [c for c in df.columns if c.startswith("KJ_")]
         return printed_table(df, cols)
     if test.figure == "envelope":
         lines = []
@@ -251,8 +254,8 @@ def figure(test, run, df, tables, settings):
     if kind == "moduli":
         return plot.moduli_figure(df, "small-strain moduli: " + _probe_text(run))
     if kind == "yield":
-        return plot.yield_figure(df, run.extras["arrows"],
-                                 f"limit surfaces at p = {run.extras['p']:g} kPa: " + _probe_text(run))
+        first = {(r["model"], r["surface"], r["p"]): r["first_at_lode_deg"] for r in run.meta["surfaces"]}
+        return plot.yield_figure(df, run.extras["arrows"], "limit surfaces: " + _probe_text(run), first)
     if kind == "envelope":
         from ..studies.figures import envelope_figure
 

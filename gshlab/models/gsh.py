@@ -632,6 +632,12 @@ def limit_surface(p: float, lode_deg: float, e: float = 0.66, A0: float = 5100.0
 
 def limit_surface_at(p: float, lode_deg: float, A: float, B: float) -> dict:
     """:func:`limit_surface` for given A, B in kPa."""
+    return cone_state(p, lode_deg, A, B)[0]
+
+
+def cone_state(p: float, lode_deg: float, A: float, B: float) -> tuple[dict, np.ndarray]:
+    """(the SPEC yield columns of :func:`limit_surface` with ``null_eigenvalue``, the elastic flow direction there as
+    a unit engine strain rate) on the stability cone at mean stress p and Lode angle θ; A, B in kPa."""
     if not p > 0.0:
         raise InputError(f"the limit surface needs p > 0, got {p:g} kPa")
     ratio = math.sqrt(2.0 * A / B)
@@ -640,7 +646,7 @@ def limit_surface_at(p: float, lode_deg: float, A: float, B: float) -> dict:
     dev = dev_of(sig)
     normal = dev / np.linalg.norm(dev)
     normal[:3] -= ratio / 3.0
-    return {**limit_state(lode_deg, p, ratio, flow, normal), "null_eigenvalue": null}
+    return {**limit_state(lode_deg, p, ratio, flow, normal), "null_eigenvalue": null}, flow
 
 
 def cone_flow_direction(sig, A: float, B: float) -> tuple[np.ndarray, float]:
@@ -653,6 +659,28 @@ def cone_flow_direction(sig, A: float, B: float) -> tuple[np.ndarray, float]:
     if flow @ dev_of(sig) < 0.0:
         flow = -flow
     return flow, float(w[k] / np.abs(w).max())
+
+
+def _surface_entry(rows: list, flows: list, first: list, note: str) -> dict:
+    """One surface of :meth:`GSH.limit_surfaces`: rows as column arrays (None when there are none)."""
+    if not rows:
+        return {"rows": None, "flow": None, "first": None, "note": note}
+    return {"rows": {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}, "flow": np.array(flows),
+            "first": np.array(first, dtype=bool), "note": note}
+
+
+def _span(values) -> str:
+    """'0.8685' or '0.8685…0.8721' (4 digits)."""
+    lo, hi = f"{min(values):.4g}", f"{max(values):.4g}"
+    return lo if lo == hi else f"{lo}…{hi}"
+
+
+def _angles_text(lodes) -> str:
+    """'0°, 5°, 10°', or '40–60° (5 angles)' for more."""
+    lodes = sorted(lodes)
+    if len(lodes) > 3:
+        return f"{lodes[0]:g}–{lodes[-1]:g}° ({len(lodes)} angles)"
+    return ", ".join(f"{x:g}°" for x in lodes)
 
 
 # ---------------------------------------------------------------------------------------------- the model class
@@ -688,6 +716,8 @@ class GSH(Model):
     # the ends of the active void-ratio law, relative to its range.
     limits = ("delta", "stability", "tension", "void_ratio")
     spin_effect = "convective"
+    #: the limit surfaces of :meth:`limit_surfaces` (gshlab yield's ``surface`` column)
+    surfaces = ("stability", "flow")
 
     @property
     def rate_independent(self) -> bool:
@@ -816,10 +846,27 @@ class GSH(Model):
         beyond the stability cone (then the cone is reported). flow_angle_deg is the angle between D and the normal
         ∇_σ|b|_ε (finite differences); dilatancy = −dε_v/dε_q of D. The stationary seed model relaxes the elastic
         strain at a rate ∝ |u|, so the flow surface shrinks as p grows: beyond a saturation pressure even the
-        isotropic state lies outside it (InputError).
+        isotropic state lies outside it (InputError). :meth:`limit_surfaces` gives both surfaces over the Lode angle.
         """
+        kind, row, _ = self._flow_state(p, lode_deg, e)
+        if kind == "past":
+            raise InputError(f"at p = {p:g} kPa even the isotropic state lies beyond GSH's flow surface "
+                             f"(stress saturation of the relaxing elastic strain)")
+        if kind == "cone":
+            A, B = self.stiffness_constants(e)
+            return {**limit_surface_at(p, lode_deg, A, B), "bounded_by": "stability"}
+        return {**row, "bounded_by": "flow"}
+
+    def _check_flow_effects(self) -> None:
         if "relaxation" not in self.effects_on or "tg_dynamic" in self.effects_on:
             raise InputError("the GSH flow surface needs the effects relaxation and tg_stationary")
+
+    def _flow_state(self, p: float, lode_deg: float, e: float) -> tuple[str, dict | float, np.ndarray | None]:
+        """Along the ray of mean stress p and Lode angle θ from the isotropic axis: ("flow", the SPEC yield columns
+        on the flow surface, the unit flow direction D ∝ −H⁻¹Λ), ("cone", |b|_ε just inside the stability cone, None)
+        where the cone comes first, or ("past", |b|_ε of the isotropic state, None) where that is already beyond it.
+        |b|_ε grows monotonically along every ray measured (the sands' sets, 20–600 kPa), so the root is unique."""
+        self._check_flow_effects()
         if not p > 0.0:
             raise InputError(f"the flow surface needs p > 0, got {p:g} kPa")
         cone = math.sqrt(2.0 / self.params["xi"])
@@ -827,13 +874,13 @@ class GSH(Model):
         def excess(ratio):
             return self.flow_distance(deviatoric_state(p, ratio, lode_deg), e) - 1.0
 
-        if excess(0.0) >= 0.0:
-            raise InputError(f"at p = {p:g} kPa even the isotropic state lies beyond GSH's flow surface "
-                             f"(stress saturation of the relaxing elastic strain)")
+        at_axis = excess(0.0)
+        if at_axis >= 0.0:
+            return "past", at_axis + 1.0, None
         top = cone * (1.0 - 1e-9)
-        if excess(top) < 0.0:
-            A, B = self.stiffness_constants(e)
-            return {**limit_surface_at(p, lode_deg, A, B), "bounded_by": "stability"}
+        at_cone = excess(top)
+        if at_cone < 0.0:
+            return "cone", at_cone + 1.0, None
         from scipy.optimize import brentq
         ratio = brentq(excess, 0.0, top, xtol=1e-13, rtol=1e-13)
         sig = deviatoric_state(p, ratio, lode_deg)
@@ -843,7 +890,71 @@ class GSH(Model):
         h = 1e-6 * p
         normal = np.array([(self.flow_distance(sig + h * k, e) - self.flow_distance(sig - h * k, e)) / (2.0 * h)
                            for k in np.eye(6)])
-        return {**limit_state(lode_deg, p, ratio, D, normal), "bounded_by": "flow"}
+        return "flow", limit_state(lode_deg, p, ratio, D, normal), D / np.linalg.norm(D)
+
+    def limit_surfaces(self, p: float, lode_deg, e: float) -> dict:
+        """GSH's two limit surfaces at mean stress p (kPa) over the Lode angles θ (0° compression … 60° extension):
+
+        * ``stability`` — the energy's convexity cone σ_s/P = √(2A/B) (§G3), the seed's Coulomb yield: where
+          det M = 0; its flow is the elastic null vector of M, normal to the cone (associated);
+        * ``flow`` — stationary T_g's |b|_ε = 1, b = H⁻¹Λ (§G5): where σ̇ = H:D + Λ|D|_ε = 0 admits D ≠ 0, the
+          counterpart of hypoplasticity's bound surface; its flow is D ∝ −b. It has rows only where it lies inside
+          the cone; it shrinks as p grows (Δ ∝ p^(2/3)) and beyond a saturation pressure the isotropic state itself
+          lies outside it.
+
+        Returns {surface: {"rows": SPEC yield columns as arrays (or None: no rows), "flow": (n, 6) unit flow
+        directions (engine strain rates), "first": (n,) bool — this surface is the first one the ray from the
+        isotropic axis reaches at that Lode angle, "note": why rows are missing or another surface comes first
+        ('' if nothing)}}."""
+        if not p > 0.0:
+            raise InputError(f"the limit surface needs p > 0, got {p:g} kPa")
+        lodes = [float(x) for x in np.atleast_1d(np.asarray(lode_deg, dtype=float))]
+        cone = math.sqrt(2.0 / self.params["xi"])
+        flow = {"rows": [], "flow": [], "lodes": [], "cone_first": [], "past": None, "note": ""}
+        try:
+            for th in lodes:
+                kind, row, D = self._flow_state(p, th, e)
+                if kind == "past":
+                    flow["past"] = row
+                    break
+                if kind == "cone":
+                    flow["cone_first"].append((th, row))
+                    continue
+                flow["rows"].append(row)
+                flow["flow"].append(D)
+                flow["lodes"].append(th)
+        except InputError as err:
+            flow["note"] = str(err)
+        if flow["past"] is not None:
+            flow["note"] = (f"at p = {p:g} kPa the isotropic state already lies beyond the flow surface (|b|_ε = "
+                            f"{flow['past']:.4g} > 1 at σ_s = 0): the relaxing elastic strain cannot carry this p "
+                            f"(|b|_ε grows with Δ ∝ p^(2/3)), and a prescribed stress rate has two strain rates or "
+                            f"none")
+        elif flow["cone_first"]:
+            at = [th for th, _ in flow["cone_first"]]
+            b = [x for _, x in flow["cone_first"]]
+            where = "at every Lode angle" if len(at) == len(lodes) else f"at Lode angles {_angles_text(at)}"
+            flow["note"] = (f"the stability cone comes first {where}: |b|_ε = {_span(b)} < 1 just "
+                            f"inside the cone (σ_s/P = {cone:.6g}), so σ̇ = 0 has no solution D ≠ 0 before it")
+        out = {"flow": _surface_entry(flow["rows"], flow["flow"], [True] * len(flow["rows"]), flow["note"])}
+        if self.flags & _F_ALPHA1:
+            out["stability"] = _surface_entry([], [], [], "the stability cone of model gsh with ext_alpha1 is not "
+                                                          "implemented")
+            return {"stability": out["stability"], "flow": out["flow"]}
+        A, B = self.stiffness_constants(e)
+        rows, flows = zip(*(cone_state(p, th, A, B) for th in lodes))
+        inside = set(flow["lodes"])
+        first = [flow["past"] is None and th not in inside for th in lodes]
+        note = ""
+        if flow["past"] is not None:
+            note = f"the isotropic state at p = {p:g} kPa already lies beyond GSH's flow surface"
+        elif inside:
+            ratios = [r["ratio_s"] for r in flow["rows"]]
+            where = "at every Lode angle" if len(inside) == len(lodes) else \
+                f"at Lode angles {_angles_text(sorted(inside))}"
+            note = (f"the flow surface lies inside the cone {where} (σ_s/P = {_span(ratios)} "
+                    f"against {cone:.6g}): under stationary T_g the stress reaches it first")
+        return {"stability": _surface_entry(list(rows), list(flows), first, note), "flow": out["flow"]}
 
     def flow_direction(self, sig, e: float) -> np.ndarray:
         """The elastic flow direction at the Coulomb cone (§G3), a unit engine strain rate: see

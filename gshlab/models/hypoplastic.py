@@ -370,6 +370,8 @@ class _Hypoplastic(Model):
     """Shared plumbing: the always-on base effect, start checks, the analysis functions below."""
 
     spin_effect = "jaumann"
+    #: the limit surface of :meth:`limit_surfaces` (gshlab yield's ``surface`` column)
+    surfaces = ("bound",)
 
     @classmethod
     def resolve_effects(cls, effects) -> frozenset:
@@ -388,6 +390,10 @@ class _Hypoplastic(Model):
 
     def limit_surface(self, p, lode_deg, e):
         return limit_surface(self, p, lode_deg, e)
+
+    def limit_surfaces(self, p, lode_deg, e):
+        """The bound surface, in the shape of GSH's two (:func:`limit_surfaces`)."""
+        return limit_surfaces(self, p, lode_deg, e)
 
     def flow_direction(self, sig, e):
         B = bound_direction(self, sig, e)
@@ -543,16 +549,46 @@ def limit_surface(model: Model, p: float, lode_deg, e: float | None = None) -> d
     = −tr B/(√(2/3)|dev B|) = −dε_v/dε_q (> 0 dilates). vw needs ``e`` (dense, critical, loose); kolymbas ignores it.
     The intergranular strain plays no part (the surface is the base model's).
     """
+    e = _surface_void_ratio(model, e)
+    rows = [_bound_state(model, p, float(th), e)[0] for th in np.atleast_1d(np.asarray(lode_deg, dtype=float))]
+    return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}
+
+
+def limit_surfaces(model: Model, p: float, lode_deg, e: float | None = None) -> dict:
+    """{"bound": ...} in the shape of :meth:`gshlab.models.gsh.GSH.limit_surfaces`: the bound surface's rows over
+    the Lode angles where it exists (:func:`limit_surface`), the unit flow directions B/|B| there, ``first`` (the only
+    surface: always) and a note naming the Lode angles without one (or why there is none at all)."""
+    e = _surface_void_ratio(model, e)
+    rows, flows, missing = [], [], []
+    for th in np.atleast_1d(np.asarray(lode_deg, dtype=float)):
+        try:
+            row, B = _bound_state(model, p, float(th), e)
+        except InputError as err:
+            if "isotropic state" in str(err):  # the same at every Lode angle
+                return {"bound": {"rows": None, "flow": None, "first": None, "note": str(err)}}
+            missing.append((float(th), str(err)))
+            continue
+        rows.append(row)
+        flows.append(B / np.linalg.norm(B))
+    note = "; ".join(msg for _, msg in missing)
+    if not rows:
+        return {"bound": {"rows": None, "flow": None, "first": None, "note": note}}
+    return {"bound": {"rows": {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]},
+                      "flow": np.array(flows), "first": np.ones(len(rows), dtype=bool), "note": note}}
+
+
+def _surface_void_ratio(model: Model, e) -> float:
     if isinstance(model, VonWolffersdorff) and e is None:
         raise InputError("the limit surface of model vw needs the void ratio e")
-    e = 0.0 if e is None else float(e)
-    lodes = np.atleast_1d(np.asarray(lode_deg, dtype=float))
-    rows = []
-    for th in lodes:
-        r = _limit_ratio(model, p, th, e)
-        sig = deviatoric_state(p, r, th)
-        rows.append(limit_state(th, p, r, bound_direction(model, sig, e), _bound_normal(model, sig, e)))
-    return {k: np.array([row[k] for row in rows], dtype=float) for k in rows[0]}
+    return 0.0 if e is None else float(e)
+
+
+def _bound_state(model: Model, p: float, lode: float, e: float) -> tuple[dict, np.ndarray]:
+    """(SPEC yield columns, flow direction B) on the bound surface at (p, θ)."""
+    r = _limit_ratio(model, p, lode, e)
+    sig = deviatoric_state(p, r, lode)
+    B = bound_direction(model, sig, e)
+    return limit_state(lode, p, r, B, _bound_normal(model, sig, e)), B
 
 
 def _limit_ratio(model: Model, p: float, lode: float, e: float) -> float:
@@ -587,4 +623,4 @@ def _bound_normal(model: Model, sig, e: float) -> np.ndarray:
     return normal
 
 
-__all__ = ["Kolymbas", "VonWolffersdorff", "bound_direction", "limit_surface"]
+__all__ = ["Kolymbas", "VonWolffersdorff", "bound_direction", "limit_surface", "limit_surfaces"]

@@ -26,9 +26,15 @@ output rows do not resolve, a phase transformation the path never reached). Unit
   first and the last whole loop, ``complete_cycles``, ``gamma_da_max``, ``cycles_done``, ``N_liq``; undrained
   ``u_pore_max``, ``r_u_max``, ``sig_v_min``, drained ``eps_v_end``.
 * **probes** (every comparison, :func:`probe_numbers`): ``G0``, the shear modulus G_vh of ``gshlab moduli`` at the
-  start state, and at the start's p and e0 the limit surface of ``gshlab yield``: its Mohr-Coulomb angle in triaxial
-  compression and extension (``phi_limit_tc_deg``, ``phi_limit_te_deg``) and the angle of the flow direction to its
-  normal there (``flow_angle_tc_deg``, ``flow_angle_te_deg``).
+  start state, and at the start's p and e0 the limit surfaces of ``gshlab yield`` in triaxial compression (``_tc``)
+  and extension (``_te``): ``phi_limit_*_deg`` and ``flow_angle_*_deg`` of **the first surface the stress reaches**
+  along the ray from the isotropic axis (GSH: its flow surface where that lies inside the stability cone, else the
+  cone; hypoplasticity: its bound surface); ``phi_stability_*_deg``, GSH's stability cone (its flow, the elastic null
+  vector, is associated: angle 0); ``phi_flow_*_deg``, ``flow_angle_flow_*_deg`` and ``dilatancy_flow_tc``, **the
+  surface where σ̇ = 0 admits a strain rate D ≠ 0**: GSH's flow surface |H⁻¹Λ|_ε = 1 (stationary T_g) and
+  hypoplasticity's bound surface |L⁻¹N| = 1 side by side — the pair the theories are compared on. A model without a
+  surface there (GSH's flow surface where the cone comes first or the isotropic state is already past it) has no
+  value, and the reason.
 
 :func:`comparison` puts them side by side, one row per metric and model with the difference to the first model.
 """
@@ -398,15 +404,21 @@ NUMBERS = {"triaxial": triaxial_numbers, "oedometer": oedometer_numbers, "cyclic
 
 
 # ---------------------------------------------------------------------------------------------- probes
-PROBE_METRICS = ("G0", "phi_limit_tc_deg", "phi_limit_te_deg", "flow_angle_tc_deg", "flow_angle_te_deg")
+PROBE_METRICS = ("G0", "phi_limit_tc_deg", "phi_limit_te_deg", "flow_angle_tc_deg", "flow_angle_te_deg",
+                 "phi_stability_tc_deg", "phi_stability_te_deg", "phi_flow_tc_deg", "phi_flow_te_deg",
+                 "flow_angle_flow_tc_deg", "flow_angle_flow_te_deg", "dilatancy_flow_tc")
+#: the limit surface each group of probe metrics reads (``flow``: GSH's flow surface, hypoplasticity's bound)
+_SURFACE_METRICS = {"stability": ("stability",), "flow": ("flow", "bound")}
 
 
 def probe_numbers(result) -> tuple[dict, dict]:
     """``gshlab moduli`` and ``gshlab yield`` for the model of one run at its start: G0 = G_vh at the start stress
-    and void ratio; the limit surface at the start's p: Mohr-Coulomb angle and flow angle to the normal in triaxial
-    compression (Lode 0°) and extension (60°)."""
+    and void ratio; the limit surfaces at the start's p in triaxial compression (Lode 0°) and extension (60°): the
+    first one reached, GSH's stability cone, and the σ̇ = 0 surface (GSH's flow, hypoplasticity's bound), see the
+    module docstring."""
     from ..engine.probe import moduli
     from ..errors import InputError
+    from .probes import first_limits
 
     m, sig, e = result.model, np.asarray(result.start.sigma, float), float(result.start.e0)
     sig_v, sig_h, p = float(sig[0]), 0.5 * float(sig[1] + sig[2]), float(sig[:3].mean())
@@ -416,14 +428,36 @@ def probe_numbers(result) -> tuple[dict, dict]:
     except (InputError, NotImplementedError) as err:
         missing["G0"] = " ".join(str(err).split()) or "no moduli probe"
     try:
-        lim = m.limit_surface(p, np.array([0.0, 60.0]), e)
-        out.update(phi_limit_tc_deg=float(np.atleast_1d(lim["phi_mc_deg"])[0]),
-                   phi_limit_te_deg=float(np.atleast_1d(lim["phi_mc_deg"])[1]),
-                   flow_angle_tc_deg=float(np.atleast_1d(lim["flow_angle_deg"])[0]),
-                   flow_angle_te_deg=float(np.atleast_1d(lim["flow_angle_deg"])[1]))
+        states, first, notes = first_limits(m, p, e)
     except (InputError, NotImplementedError) as err:
-        for name in PROBE_METRICS[1:]:
+        for name in PROBE_METRICS[1:5]:
             missing[name] = " ".join(str(err).split()) or "no limit surface"
+        return out, missing
+    for tag in ("tc", "te"):
+        if isinstance(first[tag], str):
+            for name in (f"phi_limit_{tag}_deg", f"flow_angle_{tag}_deg"):
+                missing[name] = " ".join(first[tag].split())
+        else:
+            out[f"phi_limit_{tag}_deg"] = first[tag][1]["phi_mc_deg"]
+            out[f"flow_angle_{tag}_deg"] = first[tag][1]["flow_angle_deg"]
+    names = getattr(type(m), "surfaces", ())
+    for group, surfaces in _SURFACE_METRICS.items():
+        have = [s for s in surfaces if s in names]
+        if not have:
+            continue  # not a surface of this theory: nothing to report, nothing missing
+        rows = states.get(have[0], {})
+        wanted = [f"phi_{group}_tc_deg", f"phi_{group}_te_deg"]
+        if group == "flow":
+            wanted += ["flow_angle_flow_tc_deg", "flow_angle_flow_te_deg", "dilatancy_flow_tc"]
+        for name in wanted:
+            tag = "tc" if "_tc" in name else "te"
+            if tag not in rows:
+                where = "compression" if tag == "tc" else "extension"
+                missing[name] = notes.get(have[0]) or f"no {have[0]} surface in triaxial {where}"
+                continue
+            key = "phi_mc_deg" if name.startswith("phi_") else "flow_angle_deg" if name.startswith("flow_") \
+                else "dilatancy"
+            out[name] = rows[tag][key]
     return out, missing
 
 

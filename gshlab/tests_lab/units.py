@@ -51,13 +51,15 @@ _DIMENSIONLESS = (
     "N_liq", "N_liq_gamma", "N_liq_ru",
     "csr_reached", "point", "rows", "e_end", "eta_max", "K0_end", "steps", "rhs_evals", "error_estimate",
     "eta_peak", "eta_end", "dilatancy_max", "dilatancy_end", "K0_end_of_loading", "e_at_sigma_max", "Cc", "Cs",
-    "K0_end_of_unloading", "complete_cycles",
+    "K0_end_of_unloading", "complete_cycles", "dilatancy_flow_tc", "ratio_s_tc", "ratio_s_te", "dilatancy_tc",
+    "dilatancy_te",
 )
 _ANGLES = ("lode_deg", "phi_mc_deg", "flow_angle_deg", "alpha_deg", "alpha_at_min", "alpha_at_max",
            "phi_mob_max_deg", "phi_peak_deg", "phi_end_deg", "phi_limit_tc_deg", "phi_limit_te_deg",
-           "flow_angle_tc_deg", "flow_angle_te_deg")
+           "flow_angle_tc_deg", "flow_angle_te_deg", "phi_stability_tc_deg", "phi_stability_te_deg", "phi_flow_tc_deg",
+           "phi_flow_te_deg", "flow_angle_flow_tc_deg", "flow_angle_flow_te_deg", "phi_tc_deg", "phi_te_deg")
 _TEXT = ("model", "material", "status", "reason", "message", "warnings", "complete", "liquefied_gamma", "liquefied_ru",
-         "liquefied", "metric", "unit", "reference", "curve", "scene", "integrator")
+         "liquefied", "metric", "unit", "reference", "curve", "scene", "integrator", "surface", "first_tc", "first_te")
 
 #: column -> unit, for every table of every command
 UNITS: dict[str, str] = {
