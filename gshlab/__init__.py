@@ -18,6 +18,7 @@ _API = {
     "dss": "gshlab.api",
     "moduli": "gshlab.api",
     "yield_surface": "gshlab.api",
+    "rates": "gshlab.api",
     "envelope": "gshlab.api",
     "run": "gshlab.api",
     "cycle_metrics": "gshlab.api",

@@ -21,6 +21,7 @@ dss = api_function(TESTS["dss"], doc=TESTS["dss"].summary + " The per-cycle tabl
                    "the cycles to liquefaction in df.attrs['gshlab']['liquefaction'].")
 moduli = api_function(TESTS["moduli"])
 yield_surface = api_function(TESTS["yield"], name="yield_surface")
+rates = api_function(TESTS["rates"])
 envelope = api_function(TESTS["envelope"])
 
 
@@ -58,5 +59,5 @@ def compare_metrics(df, test: str = "triaxial"):
     return compare_metrics(test, df)
 
 
-__all__ = ["triaxial", "oedometer", "cyclic", "dss", "moduli", "yield_surface", "envelope", "run", "cycle_metrics",
-           "compare_metrics"]
+__all__ = ["triaxial", "oedometer", "cyclic", "dss", "moduli", "yield_surface", "rates", "envelope", "run",
+           "cycle_metrics", "compare_metrics"]

@@ -435,6 +435,71 @@ def yield_figure(df, flows: dict | None = None, title: str = "", first: dict | N
     return _finish(fig, [ax0, *axs], title)
 
 
+#: at most this many states get an envelope panel in the rates figure (the table has every state)
+RATES_PANELS = 10
+
+
+def rates_figure(df, envelopes: dict, states: list, operators: dict, title: str = ""):
+    """The rate forms side by side: per state (at most :data:`RATES_PANELS`) each model's response envelope σ̇(α)
+    in the Rendulic plane (σ̇_a, √2 σ̇_r) divided by its own stiffness |H| (or |L|), its |D| term Λ/|H| marked ×;
+    then the angles ∠(H, L), ∠(Λ, N) and the norms |H⁻¹Λ|_ε, |L⁻¹N| over the states.
+    ``envelopes``: {(state, model): (N, 6) stress rates / stiffness}; ``operators``: the metadata's
+    {model: [{state, H, Lambda, metric}]}."""
+    plt = _plt()
+    shown = states[:RATES_PANELS]
+    panels = len(shown) + 2
+    ncols = min(4, panels)
+    nrows = -(-panels // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.5 * nrows), squeeze=False)
+    axes = axes.ravel()
+    models = list(dict.fromkeys([*df["model"], *df["partner"]]))
+    style = {m: _style(m, k) for k, m in enumerate(models)}
+    for a, st in zip(axes, shown):
+        k = st["state"]
+        for m in models:
+            r = envelopes[(k, m)]
+            x, y = r[:, 0], np.sqrt(2.0) * 0.5 * (r[:, 1] + r[:, 2])
+            a.plot(np.r_[x, x[:1]], np.r_[y, y[:1]], label=m, **style[m])
+            op = next(o for o in operators[m] if o["state"] == k)
+            lam = np.asarray(op["Lambda"]) / np.linalg.norm(op["H"])
+            a.plot([lam[0]], [np.sqrt(2.0) * 0.5 * (lam[1] + lam[2])], marker="x", ms=7, ls="none", **style[m])
+        a.plot([0], [0], marker="+", color="0.3", ms=8)
+        a.set_aspect("equal", adjustable="datalim")
+        lines = [f"σ_a = {st['sig_a']:g}, σ_r = {st['sig_r']:g} kPa, e = {st['e']:g}"]
+        for r in df[df["state"] == k].itertuples():
+            lines.append(f"{r.partner}: ∠(H,L) {r.angle_H_L_deg:.1f}°, ∠(Λ,N) {r.angle_Lambda_N_deg:.1f}°, "
+                         f"|H|/|L| {r.ratio_H_L:.3g}")
+        a.set_title("\n".join(lines), fontsize=8)
+        a.set_xlabel("σ̇_a/|H| [-]", fontsize=8)
+        a.set_ylabel("√2 σ̇_r/|H| [-]", fontsize=8)
+        a.tick_params(labelsize=7)
+    axes[0].plot([], [], marker="x", ls="none", color="0.3", label="the |D| term, Λ/|H| or N/|L|")
+    axes[0].legend(fontsize=7, loc="upper left")
+    ang, nrm = axes[len(shown)], axes[len(shown) + 1]
+    labels = [f"{st['sig_a']:g},{st['sig_r']:g}" + (f"\ne {st['e']:g}" if len({s['e'] for s in states}) > 1 else "")
+              for st in states]
+    for j, (partner, g) in enumerate(df.groupby("partner", sort=False)):
+        pst = style[partner]
+        x = g["state"].to_numpy()
+        ang.plot(x, g["angle_H_L_deg"], marker="o", ls="-", label=f"∠(H, L), {partner}", **pst)
+        ang.plot(x, g["angle_Lambda_N_deg"], marker="s", ls="--", label=f"∠(Λ, N), {partner}", **pst)
+        nrm.plot(x, g["norm_Linv_N"], marker="s", ls="--", label=f"|L⁻¹N|, {partner}", **pst)
+        if not j:
+            for model, gg in g.groupby("model", sort=False):
+                nrm.plot(gg["state"], gg["norm_Hinv_Lambda"], marker="o", ls="-", label=f"|H⁻¹Λ|_ε, {model}",
+                         **style[model])
+    nrm.axhline(1.0, color="0.5", lw=0.8, ls=":")
+    for a, ylabel in ((ang, "angle between the operators [°]"), (nrm, "|H⁻¹Λ|_ε, |L⁻¹N| [-] (1: on the surface)")):
+        a.set_xticks(range(len(states)), labels, fontsize=6.5, rotation=0)
+        a.set_xlabel("state σ_a,σ_r [kPa]", fontsize=8)
+        a.set_ylabel(ylabel, fontsize=8)
+        a.tick_params(axis="y", labelsize=7)
+        a.legend(fontsize=6.5)
+    for a in axes[panels:]:
+        a.set_axis_off()
+    return _finish(fig, list(axes[:panels]), title)
+
+
 def moduli_figure(df, title: str = "small-strain moduli"):
     plt = _plt()
     fig, ax = plt.subplots(1, 3, figsize=(14, 4.2))

@@ -110,6 +110,9 @@ _add(Scene("yield", "limit surfaces and the flow direction on them", on=QUASISTA
                     relaxation="GSH's flow surface |H⁻¹Λ|_ε = 1 is that of the transient elasticity the lab tests "
                                "run (stationary T_g), with the same effects",
                     base="the bound surface |L⁻¹:N| = 1")))
+_add(Scene("rates", "the rate forms side by side: probes of H:D + Λ|D| at a fixed state", on=QUASISTATIC,
+           why=dict(WHY, relaxation="GSH's rate form H:D + Λ|D|_ε is that of stationary T_g, with the effects the "
+                                    "lab tests run", base="the hypoplastic equation L:D + N|D| at the state")))
 _add(Scene("run", "a user path from a TOML file with spin: the models' default effects", why=WHY,
            allowance=dict(_ALLOW)))
 _add(Scene("run-coaxial", "a user path from a TOML file without spin: no Jaumann terms (they vanish exactly)",

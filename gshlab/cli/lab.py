@@ -1,5 +1,5 @@
 """The commands of the lab tests (``gshlab triaxial``, ``oedometer``, ``cyclic``, ``dss``, ``moduli``, ``yield``,
-``envelope``, ``run``, ``compare TEST``), made from their declarations, and how a finished run is written and
+``rates``, ``envelope``, ``run``, ``compare TEST``), made from their declarations, and how a finished run is written and
 summarised.
 
 Every output path is checked before anything runs; a failed run (exit 1) writes ``NAME.partial.EXT`` for every
@@ -97,6 +97,10 @@ def summary(test, run, df, verbose: bool) -> str:
         from ..tests_lab.probes import yield_summary
 
         return yield_summary(df, run)
+    if test.figure == "rates":
+        from ..tests_lab.rates import summary as rates_summary
+
+        return rates_summary(df, run)
     if test.figure == "moduli":
         cols = list(df.columns)
         cols = ["model", "sig_v", "sig_h", "E_v", "E_h", "G_vh", "G_hh", "nu_vh", "nu_hv", "nu_hh"]
@@ -256,6 +260,9 @@ def figure(test, run, df, tables, settings):
     if kind == "yield":
         first = {(r["model"], r["surface"], r["p"]): r["first_at_lode_deg"] for r in run.meta["surfaces"]}
         return plot.yield_figure(df, run.extras["arrows"], "limit surfaces: " + _probe_text(run), first)
+    if kind == "rates":
+        return plot.rates_figure(df, run.envelopes, run.states, run.meta["operators"], "rate forms, each envelope "
+                                 "divided by its own stiffness: " + _probe_text(run))
     if kind == "envelope":
         from ..studies.figures import envelope_figure
 

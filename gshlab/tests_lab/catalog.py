@@ -7,11 +7,12 @@ from .dss import DSS
 from .envelope import ENVELOPE
 from .oedometer import OEDOMETER
 from .probes import MODULI, YIELD
+from .rates import RATES
 from .runfile import RUN
 from .triaxial import TRIAXIAL
 
 #: every lab test (``gshlab TEST``)
-TESTS = {t.name: t for t in (TRIAXIAL, OEDOMETER, CYCLIC, DSS, MODULI, YIELD, ENVELOPE, RUN)}
+TESTS = {t.name: t for t in (TRIAXIAL, OEDOMETER, CYCLIC, DSS, MODULI, YIELD, RATES, ENVELOPE, RUN)}
 #: the tests a sweep can run over a grid
 SWEEPABLE = ("triaxial", "oedometer", "cyclic", "dss", "envelope")
 #: the tests whose measured curves can be calibrated against

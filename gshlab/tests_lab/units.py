@@ -29,6 +29,7 @@ STIFFNESSES = frozenset({
     "E_sec", "G_sec", *_MODULI, *(f"KJ_{m}" for m in _MODULI),
     *(f"{m}_{s}" for m in _MODULI for s in ("plus", "minus")),
     "E50", "E_sec_1e-5", "G_sec_1e-5", "G0", "G_sec_first", "G_sec_last",
+    "stiffness", "stiffness_partner",  # gshlab rates: |H|, |L| per unit strain
 })
 
 _KPA_COLUMNS = (
@@ -53,13 +54,19 @@ _DIMENSIONLESS = (
     "eta_peak", "eta_end", "dilatancy_max", "dilatancy_end", "K0_end_of_loading", "e_at_sigma_max", "Cc", "Cs",
     "K0_end_of_unloading", "complete_cycles", "dilatancy_flow_tc", "ratio_s_tc", "ratio_s_te", "dilatancy_tc",
     "dilatancy_te",
+    # gshlab rates
+    "state", "ratio_H_L", "ratio_H_L_bulk", "ratio_H_L_shear", "ratio_Lambda_N", "ratio_Lambda_N_bulk",
+    "Lambda_shear_share", "N_shear_share", "norm_Hinv_Lambda", "norm_Linv_N", "residual_homogeneity",
+    "residual_decomposition",
 )
 _ANGLES = ("lode_deg", "phi_mc_deg", "flow_angle_deg", "alpha_deg", "alpha_at_min", "alpha_at_max",
            "phi_mob_max_deg", "phi_peak_deg", "phi_end_deg", "phi_limit_tc_deg", "phi_limit_te_deg",
            "flow_angle_tc_deg", "flow_angle_te_deg", "phi_stability_tc_deg", "phi_stability_te_deg", "phi_flow_tc_deg",
-           "phi_flow_te_deg", "flow_angle_flow_tc_deg", "flow_angle_flow_te_deg", "phi_tc_deg", "phi_te_deg")
+           "phi_flow_te_deg", "flow_angle_flow_tc_deg", "flow_angle_flow_te_deg", "phi_tc_deg", "phi_te_deg",
+           "angle_H_L_deg", "angle_H_L_shear_deg", "angle_Lambda_N_deg", "angle_flow_deg")
 _TEXT = ("model", "material", "status", "reason", "message", "warnings", "complete", "liquefied_gamma", "liquefied_ru",
-         "liquefied", "metric", "unit", "reference", "curve", "scene", "integrator", "surface", "first_tc", "first_te")
+         "liquefied", "metric", "unit", "reference", "curve", "scene", "integrator", "surface", "first_tc", "first_te",
+         "partner")
 
 #: column -> unit, for every table of every command
 UNITS: dict[str, str] = {
