@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 SAND = "karlsruhe"  # every README figure runs this one material
 
@@ -118,9 +120,11 @@ def triaxial(out: Path, tmp: Path) -> dict:
         f"({provenance(SAND, 'kolymbas')}). Peak friction angles φ_peak = {n['phi_peak gsh']} (gsh), "
         f"{n['phi_peak vw']} (vw) and {n['phi_peak kolymbas']} (kolymbas) at ε_a = {n['eps_a_peak gsh']}, "
         f"{n['eps_a_peak vw']} and {n['eps_a_peak kolymbas']}; ε_v at {n['axial strain']} = {n['eps_v_end gsh']}, "
-        f"{n['eps_v_end vw']}, {n['eps_v_end kolymbas']} (compaction +). Dashed in the q–p panel: each model's limit "
-        f"stress ratio in compression (its Mohr–Coulomb angle {n['phi_limit_tc gsh']}, {n['phi_limit_tc vw']}, "
-        f"{n['phi_limit_tc kolymbas']} at p0, e0); below, the comparison table of `--metrics`.")
+        f"{n['eps_v_end vw']}, {n['eps_v_end kolymbas']} (compaction +). Dashed in the q–p panel: the first limit "
+        f"surface each model's stress reaches in compression, against p at e0 (Mohr–Coulomb angle "
+        f"{n['phi_limit_tc gsh']}, {n['phi_limit_tc vw']}, {n['phi_limit_tc kolymbas']} at p0); GSH's bends where its "
+        f"flow surface comes inside the stability cone, and its compacting sample widens it as it goes (`gshlab "
+        f"yield`); below, the comparison table of `--metrics`.")
     return {"command": f"gshlab {cmd}", "numbers": n, "caption": caption}
 
 
@@ -147,28 +151,106 @@ def undrained(out: Path, tmp: Path) -> dict:
     return {"command": f"gshlab {cmd}", "numbers": n, "caption": caption}
 
 
+LIMIT_P = (50, 100, 150, 200, 300, 400, 600, 800)
+
+
+def _span(values, fmt: str = ".0f", unit: str = "°") -> str:
+    """'28°' or '20–32°' (the values' range, as printed; fmt ".1f" drops a trailing .0: '0–11.5°')."""
+    def show(x):
+        text = f"{x:{fmt}}"
+        return text[:-2] if fmt == ".1f" and text.endswith(".0") else text
+
+    lo, hi = show(min(values)), show(max(values))
+    return f"{lo}{unit}" if lo == hi else f"{lo}–{hi}{unit}"
+
+
+def _and(items) -> str:
+    """'50', '50 and 100', '50, 100 and 150'."""
+    items = list(items)
+    return items[0] if len(items) == 1 else f"{', '.join(items[:-1])} and {items[-1]}"
+
+
 def limit_surfaces(out: Path, tmp: Path) -> dict:
-    cmd = f"yield --material {SAND} --p0 100 --lode-angles 25"
-    gshlab(f"{cmd} --plot {{out}}/limit_surfaces.png --csv {tmp}/y.csv", out)
+    cmd = f"yield --material {SAND} --p0 {','.join(str(p) for p in LIMIT_P)} --lode-angles 25"
+    gshlab(f"{cmd} --plot {{out}}/limit_surfaces.png --csv {tmp}/y.csv --json {tmp}/y.json", out)
     import pandas as pd
 
-    y = pd.read_csv(tmp / "y.csv")
-    g = {k: y[y.model == k] for k in ("gsh", "vw", "kolymbas")}
-    hypo = y[y.model.isin(["vw", "kolymbas"])]
-    n = {"gsh flow angle max": f"{g['gsh'].flow_angle_deg.abs().max():.1g}°",
-         "hypo flow angle": f"{hypo.flow_angle_deg.min():.0f}–{hypo.flow_angle_deg.max():.0f}°",
-         "e": f"{g['vw'].e.iloc[0]:g}"}
-    for k in g:
-        n[f"phi tc {k}"] = f"{g[k].phi_mc_deg.iloc[0]:.1f}°"
-        n[f"phi te {k}"] = f"{g[k].phi_mc_deg.iloc[-1]:.1f}°"
+    y, meta = pd.read_csv(tmp / "y.csv"), json.loads((tmp / "y.json").read_text())
+    surf = {(m, s): y[(y.model == m) & (y.surface == s)] for m, s in (("gsh", "stability"), ("gsh", "flow"),
+                                                                     ("vw", "bound"), ("kolymbas", "bound"))}
+    tc = {k: g[g.lode_deg == 0].sort_values("p") for k, g in surf.items()}
+    te = {k: g[g.lode_deg == 60].sort_values("p") for k, g in surf.items()}
+    flow = tc[("gsh", "flow")]
+    gone = [r for r in meta["surfaces"] if r["model"] == "gsh" and r["surface"] == "flow" and not r["rows"]]
+    cone_first = [f"{r['p']:g}" for r in gone if "cone comes first" in r["note"]]
+    past = [f"{r['p']:g}" for r in gone if "isotropic state already lies beyond" in r["note"]]
+    if not (cone_first and past and len(flow) >= 2):
+        raise RuntimeError(f"{cmd}: the caption expects the cone first at low p, the isotropic state past the flow "
+                           f"surface at high p and flow rows between ({meta['surfaces']})")
+    n = {"e": f"{y.e.iloc[0]:g}", "p": ", ".join(str(p) for p in LIMIT_P),
+         "stability phi": f"{tc[('gsh', 'stability')].phi_mc_deg.iloc[0]:.2f}° / "
+                          f"{te[('gsh', 'stability')].phi_mc_deg.iloc[0]:.1f}°",
+         "stability flow angle max": f"{surf[('gsh', 'stability')].flow_angle_deg.abs().max():.1g}°",
+         "cone first at": _and(cone_first), "past at": _and(past),
+         "flow phi": " → ".join(f"{x:.1f}°" for x in flow.phi_mc_deg),
+         "flow p": ", ".join(f"{x:g}" for x in flow.p),
+         "flow angle": _span(surf[("gsh", "flow")].flow_angle_deg),
+         "flow dilatancy": f"{flow.dilatancy.iloc[0]:.2f} at {flow.p.iloc[0]:g} kPa to {flow.dilatancy.iloc[-1]:.2f} "
+                           f"at {flow.p.iloc[-1]:g} kPa",
+         "vw phi": _span(tc[("vw", "bound")].phi_mc_deg, ".1f"),
+         "vw flow angle": _span(surf[("vw", "bound")].flow_angle_deg),
+         "vw dilatancy": _span(tc[("vw", "bound")].dilatancy, ".2f", ""),
+         "kolymbas phi": f"{tc[('kolymbas', 'bound')].phi_mc_deg.iloc[0]:.1f}° / "
+                         f"{te[('kolymbas', 'bound')].phi_mc_deg.iloc[0]:.1f}°",
+         "kolymbas phi spread": f"{np.ptp(tc[('kolymbas', 'bound')].phi_mc_deg):.1g}°",
+         "kolymbas flow angle": _span(surf[("kolymbas", "bound")].flow_angle_deg)}
     caption = (
-        f"`gshlab {cmd}`: the limit surfaces of gsh, vw and kolymbas on {sand(SAND)} at p = 100 kPa, e = {n['e']}. "
-        f"GSH's is "
-        f"the Drucker–Prager cone of its energy (σ_s/P = √(2A/B)) with **associated** elastic flow (angle to the "
-        f"normal ≤ {n['gsh flow angle max']}); hypoplasticity's bound surfaces |L⁻¹:N| = 1 flow non-associatively "
-        f"({n['hypo flow angle']} off the normal). Mohr–Coulomb angles in compression / extension: gsh "
-        f"{n['phi tc gsh']} / {n['phi te gsh']}, vw {n['phi tc vw']} / {n['phi te vw']}, kolymbas "
-        f"{n['phi tc kolymbas']} / {n['phi te kolymbas']}.")
+        f"`gshlab {cmd}`: the limit surfaces of gsh, vw and kolymbas on {sand(SAND)}, e = {n['e']}, at p = {n['p']} "
+        f"kPa; right, φ against p (● compression, ■ extension; open where another surface comes first). GSH has "
+        f"two: its energy's **stability** cone (σ_s/P = √(2A/B), {n['stability phi']} in compression / extension at "
+        f"every p) with **associated** elastic flow (angle to the normal ≤ {n['stability flow angle max']}), and its "
+        f"stationary-T_g **flow** surface |H⁻¹Λ|_ε = 1, the counterpart of hypoplasticity's **bound** surface "
+        f"|L⁻¹N| = 1: at {n['cone first at']} kPa it lies outside the cone (the cone comes first), above that it "
+        f"shrinks as p grows, φ = {n['flow phi']} in compression at {n['flow p']} kPa, and at {n['past at']} kPa "
+        f"even the isotropic state lies beyond it. Its flow is **non-associated** ({n['flow angle']} off the normal) "
+        f"and compactive (dilatancy −dε_v/dε_q from {n['flow dilatancy']}). The bound surfaces hardly move "
+        f"with p: vw {n['vw phi']} in compression (through f_d at fixed e), kolymbas {n['kolymbas phi']} at every p; "
+        f"both flow non-associatively ({n['vw flow angle']} and {n['kolymbas flow angle']} off the normal), vw "
+        f"slightly dilative in compression ({n['vw dilatancy']}).")
+    return {"command": f"gshlab {cmd}", "numbers": n, "caption": caption}
+
+
+def rates(out: Path, tmp: Path) -> dict:
+    cmd = f"rates --model gsh,vw,kolymbas --material {SAND}"
+    gshlab(f"{cmd} --plot {{out}}/rates.png --csv {tmp}/r.csv --json {tmp}/r.json", out)
+    import pandas as pd
+
+    r, meta = pd.read_csv(tmp / "r.csv"), json.loads((tmp / "r.json").read_text())
+    by = {k: g for k, g in r.groupby("partner")}
+    iso = r[r.q == 0]
+    n = {"e": f"{r.e.iloc[0]:g}", "states": f"{len(meta['states'])}",
+         "p range": f"{r.p.min():g}–{r.p.max():g} kPa"}
+    for k, g in by.items():
+        n[f"angle H L {k}"] = _span(g.angle_H_L_deg, ".1f")
+        n[f"ratio H L {k}"] = _span(g.ratio_H_L, ".1f", "")
+        n[f"angle Lambda N {k}"] = _span(g.angle_Lambda_N_deg, ".1f")
+        n[f"norm Linv N {k}"] = _span(g.norm_Linv_N, ".2f", "")
+    n["norm Hinv Lambda"] = _span(r.norm_Hinv_Lambda, ".2f", "")
+    n["norm Hinv Lambda iso"] = " → ".join(f"{x:.2f}" for x in iso[iso.partner == "vw"].norm_Hinv_Lambda)
+    n["p iso"] = ", ".join(f"{x:g}" for x in iso[iso.partner == "vw"].p)
+    n["residual"] = f"{max(r.residual_homogeneity.max(), r.residual_decomposition.max()):.0e}"
+    caption = (
+        f"`gshlab {cmd}`: the two rate forms at {n['states']} matched states of {sand(SAND)}, p {n['p range']}, "
+        f"e = {n['e']} (compression positive, Mandel): GSH at stationary T_g, σ̇ = H:D + Λ|D|_ε, against "
+        f"hypoplasticity's σ̇ = L:D + N|D|. Each panel: the response envelopes of unit strain rates in the Rendulic "
+        f"plane, each divided by its model's own stiffness (× the |D| term). As operators H and L are "
+        f"{n['angle H L vw']} apart for vw and {n['angle H L kolymbas']} for kolymbas, GSH {n['ratio H L vw']} and "
+        f"{n['ratio H L kolymbas']} times as stiff; Λ and N {n['angle Lambda N vw']} and "
+        f"{n['angle Lambda N kolymbas']} apart; |H⁻¹Λ|_ε = "
+        f"{n['norm Hinv Lambda']} (isotropic: {n['norm Hinv Lambda iso']} at {n['p iso']} kPa — it grows with p) "
+        f"against |L⁻¹N| = {n['norm Linv N vw']} (vw) and {n['norm Linv N kolymbas']} (kolymbas). GSH's stress rate "
+        f"from its kinetic equation is H:D + Λ|D|_ε and homogeneous of degree 1 to {n['residual']} "
+        f"([docs/rates.md](docs/rates.md)).")
     return {"command": f"gshlab {cmd}", "numbers": n, "caption": caption}
 
 
@@ -255,7 +337,7 @@ def more(out: Path, tmp: Path) -> dict:
 
 #: file -> how it is made; the captions of the README's "What it shows", in its order
 FIGURES = {"triaxial_gsh_vw.png": triaxial, "undrained_gsh_vw.png": undrained, "limit_surfaces.png": limit_surfaces,
-           "small_cycles.png": small_cycles, "dss_csr_n.png": csr_n, "more": more}
+           "rates.png": rates, "small_cycles.png": small_cycles, "dss_csr_n.png": csr_n, "more": more}
 
 
 def _minus(text: str) -> str:

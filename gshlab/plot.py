@@ -98,8 +98,12 @@ def _layout(nrows: int, ncols: int, figsize, table=None):
         return fig, ax
     from .tests_lab.units import comparison_cells
 
+    import textwrap
+
     header, rows, notes = comparison_cells(table)
-    extra = 0.22 * (len(rows) + 1) + 0.16 * len(notes) + 0.3
+    # notes wrapped to the figure's width (a long reason would otherwise widen the saved figure)
+    notes = [textwrap.fill(n, int(17 * figsize[0]), subsequent_indent="  ") for n in notes]
+    extra = 0.22 * (len(rows) + 1) + 0.16 * sum(n.count("\n") + 1 for n in notes) + 0.3
     fig = plt.figure(figsize=(figsize[0], figsize[1] + extra))
     gs = fig.add_gridspec(nrows + 1, ncols, height_ratios=[figsize[1] / nrows] * nrows + [extra])
     axes = np.array([[fig.add_subplot(gs[i, j]) for j in range(ncols)] for i in range(nrows)])
@@ -144,17 +148,18 @@ def _groups(df):
     return list(df.groupby("model", sort=False))
 
 
-def _limit_lines(a, model, st, ratios, g):
-    """A model's limit stress ratios (compression, extension) as lines through the origin, each with its label: the
-    compression line where the test reached q > 0, the extension line where it reached q < 0."""
-    p_max = float(np.nanmax(g["p"])) * 1.15
+def _limit_lines(a, model, st, curve, g):
+    """A model's first limit surface in compression and extension as q against p (``curve``: p, q_tc, q_te and the
+    stress ratios at p0, :func:`gshlab.tests_lab.probes.limit_curve`; a straight line where the surface does not move
+    with p), each with its label: the compression line where the test reached q > 0, the extension line where it
+    reached q < 0."""
     q = g["q"].to_numpy()
     scale = 1e-9 * max(float(np.abs(q).max()), 1.0)
-    for ratio, ls, where, seen in zip(ratios, ("--", ":"), ("compression", "extension"),
-                                      (q.max() > scale, q.min() < -scale)):
+    for key, ratio, ls, where, seen in zip(("q_tc", "q_te"), curve["ratios"], ("--", ":"), ("compression", "extension"),
+                                           (q.max() > scale, q.min() < -scale)):
         if seen:
-            a.plot([0, p_max], [0, ratio * p_max], ls=ls, lw=0.9,
-                   label=f"{model}: limit in {where}, q/p = {ratio:.3g}", **st)
+            a.plot(curve["p"], curve[key], ls=ls, lw=0.9,
+                   label=f"{model}: limit in {where}, q/p = {ratio:.3g} at p0 (at e0 for every p)", **st)
 
 
 def axisym_figure(df, title: str = "", limit_lines: dict | None = None, legend: dict | None = None, table=None):
@@ -405,6 +410,8 @@ def yield_figure(df, flows: dict | None = None, title: str = "", first: dict | N
                                         textcoords="offset points", fontsize=7, color=st["color"], va="center")
             else:
                 g = gs.sort_values("lode_deg")
+                if not first.get((model, surface, ps[0]), (0.0,)):
+                    label += " (another surface comes first)"
                 for a, col in zip(axs, ("phi_mc_deg", "flow_angle_deg", "dilatancy")):
                     a.plot(g["lode_deg"], g[col], ls=ls, label=label if col == "phi_mc_deg" else None, **st)
     for ang_deg, name in ((90, "σ_1 (axial)"), (210, "σ_2"), (330, "σ_3")):

@@ -229,3 +229,26 @@ def test_compare_metrics_carry_both_gsh_surfaces(cli, tmp_path):
             assert val[("flow_angle_flow_tc_deg", "gsh")] == pytest.approx(flow.flow_angle_deg.iloc[0], abs=1e-7)
             assert val[("dilatancy_flow_tc", "gsh")] < 0.0 < val[("dilatancy_flow_tc", "vw")]
             assert val[("phi_flow_tc_deg", "gsh")] < val[("phi_stability_tc_deg", "gsh")] - 5.0
+
+
+def test_the_q_p_limit_lines_follow_the_first_surface_with_p():
+    """The dashed limit of the q–p panel is, at every p, the first surface of `gshlab yield` there: GSH's cone at low
+    p, its flow surface above ~150 kPa (so the line bends down), vw's bound surface (nearly straight)."""
+    from gshlab.tests_lab.common import build_model
+    from gshlab.tests_lab.probes import limit_curve
+
+    gsh, vw = build_model("gsh", "karlsruhe", effects=SEED_EFFECTS.split(",")), build_model("vw", "karlsruhe")
+    k = gsh_constants("karlsruhe")
+    c = limit_curve(gsh, 100.0, 400.0, E, points=8)
+    eta = c["q_tc"][1:] / c["p"][1:]
+    cone = math.sqrt(1.5) * math.sqrt(2.0 / k["xi"])
+    assert eta[0] == pytest.approx(cone, rel=1e-9) and c["ratios"][0] == pytest.approx(cone, rel=1e-9)
+    for p, r in zip(c["p"][1:], eta):
+        want = cone if p <= 100.0 else math.sqrt(1.5) * flow_ratio(k, p)
+        assert r == pytest.approx(want, rel=1e-7)
+    assert np.all(np.diff(eta[2:]) < 0.0)  # it bends where the flow surface comes inside the cone
+    v = limit_curve(vw, 100.0, 400.0, E, points=8)
+    assert np.ptp(v["q_tc"][1:] / v["p"][1:]) < 0.05 and np.all(np.isfinite(v["q_te"]))
+    far = limit_curve(gsh, 100.0, 800.0, E, points=8)
+    beyond = far["p"] > saturation_pressure(k)  # 636 kPa: no limit line beyond it, one everywhere below
+    assert beyond.sum() == 2 and np.isnan(far["q_tc"][beyond]).all() and np.isfinite(far["q_tc"][~beyond]).all()

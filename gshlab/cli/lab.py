@@ -261,7 +261,8 @@ def figure(test, run, df, tables, settings):
         first = {(r["model"], r["surface"], r["p"]): r["first_at_lode_deg"] for r in run.meta["surfaces"]}
         return plot.yield_figure(df, run.extras["arrows"], "limit surfaces: " + _probe_text(run), first)
     if kind == "rates":
-        return plot.rates_figure(df, run.envelopes, run.states, run.meta["operators"], "rate forms, each envelope "
+        return plot.rates_figure(df, run.extras["envelopes"], run.extras["states"], run.meta["operators"],
+                                 "rate forms, each envelope "
                                  "divided by its own stiffness: " + _probe_text(run))
     if kind == "envelope":
         from ..studies.figures import envelope_figure

@@ -934,8 +934,8 @@ class GSH(Model):
             at = [th for th, _ in flow["cone_first"]]
             b = [x for _, x in flow["cone_first"]]
             where = "at every Lode angle" if len(at) == len(lodes) else f"at Lode angles {_angles_text(at)}"
-            flow["note"] = (f"the stability cone comes first {where}: |b|_ε = {_span(b)} < 1 just "
-                            f"inside the cone (σ_s/P = {cone:.6g}), so σ̇ = 0 has no solution D ≠ 0 before it")
+            flow["note"] = (f"the stability cone comes first {where}: |b|_ε = {_span(b)} < 1 just inside it "
+                            f"(σ_s/P = {cone:.6g})")
         out = {"flow": _surface_entry(flow["rows"], flow["flow"], [True] * len(flow["rows"]), flow["note"])}
         if self.flags & _F_ALPHA1:
             out["stability"] = _surface_entry([], [], [], "the stability cone of model gsh with ext_alpha1 is not "

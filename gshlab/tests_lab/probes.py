@@ -346,12 +346,33 @@ def critical_ratios(model, p: float, e: float) -> tuple[float, float] | None:
     return first["tc"][1]["q"] / p, -first["te"][1]["q"] / p
 
 
+def limit_curve(model, p0: float, p_max: float, e: float, points: int = 16) -> dict | None:
+    """The first limit surface a model's stress reaches, in compression and extension, as q against p from 0 to
+    ``p_max`` at void ratio e (the q–p panel: GSH's limit bends where its flow surface moves inside the cone):
+    {"p", "q_tc", "q_te" (≤ 0)} with NaN where there is none (beyond GSH's saturation pressure), and the stress ratios
+    at p0 ("ratios"); None without any limit surface."""
+    import numpy as np
+
+    at_p0 = critical_ratios(model, p0, e)
+    if at_p0 is None:
+        return None
+    ps = np.linspace(0.0, p_max, points + 1)
+    q_tc, q_te = np.full(len(ps), np.nan), np.full(len(ps), np.nan)
+    q_tc[0] = q_te[0] = 0.0
+    for k, p in enumerate(ps[1:], start=1):
+        ratios = critical_ratios(model, float(p), e)
+        if ratios is not None:
+            q_tc[k], q_te[k] = ratios[0] * p, -ratios[1] * p
+    return {"p": ps, "q_tc": q_tc, "q_te": q_te, "ratios": at_p0}
+
+
 def limit_lines(run) -> dict:
-    """Each model's limit stress ratios (compression, extension) at the start pressure of a lab run (q–p panel)."""
+    """Each model's first limit surface (compression, extension) at the start void ratio of a lab run, as q against
+    p up to 1.15 times the largest p of the run (the q–p panel; :func:`limit_curve`)."""
     out = {}
     for r in run.results:
-        p0 = float(r.stress[0, :3].mean())
-        ratios = critical_ratios(r.model, p0, float(r.y[0, 6]))
-        if ratios:
-            out[r.model.label] = ratios
+        p = r.stress[:, :3].mean(axis=1)
+        curve = limit_curve(r.model, float(p[0]), 1.15 * float(p.max()), float(r.y[0, 6]))
+        if curve:
+            out[r.model.label] = curve
     return out

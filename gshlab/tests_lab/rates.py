@@ -30,7 +30,6 @@ norms, and the hypoplastic N is the literature's −N, σ = −T). Per state and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 from .options import CSV, JSON, MODEL_OPTIONS, PLOT, STRESS_MAX, LabTest, Option, with_default
 
@@ -177,25 +176,6 @@ def gsh_residuals(model, q, e: float, directions) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------- the run
-@dataclass
-class RatesRun:
-    """The comparison: one table, its metadata, and per (state, model) the envelope for the figure."""
-
-    table: object
-    meta: dict
-    envelopes: dict = field(default_factory=dict)  # (state, model label) -> (N, 6) stress rates / own stiffness
-    states: list = field(default_factory=list)  # per state: {state, sig_a, sig_r, e, ...}
-    results: list = field(default_factory=list)
-    stopped: list = field(default_factory=list)
-    failed: bool = False
-
-    def frame(self):
-        return self.table
-
-    def metadata(self) -> dict:
-        return self.meta
-
-
 def _roles(models):
     """(the GSH models, the partners), refusing a model whose rate form cannot take part."""
     from ..errors import InputError
@@ -212,7 +192,9 @@ def _roles(models):
     return gsh, partners
 
 
-def _run(values: dict, command: str) -> RatesRun:
+def _run(values: dict, command: str):
+    """The comparison (a :class:`~gshlab.tests_lab.probes.ProbeRun`): the table, its metadata, and in ``extras`` per
+    (state, model) the envelope divided by the model's stiffness (``envelopes``) and the states (``states``)."""
     import numpy as np
     import pandas as pd
 
@@ -220,8 +202,9 @@ def _run(values: dict, command: str) -> RatesRun:
     from ..engine.path import Start
     from ..errors import InputError
     from ..tensor import axisym
-    from .common import build_models, default_e0, jsonable_options
+    from .common import build_models, default_e0
     from .envelope import angles, probe
+    from .probes import ProbeRun, _probe_meta
 
     models, material = build_models(values, "rates")
     gsh, partners = _roles(models)
@@ -268,21 +251,16 @@ def _run(values: dict, command: str) -> RatesRun:
     table = pd.DataFrame(rows, columns=COLUMNS)
     if not np.isfinite(table.select_dtypes("number").to_numpy()).all():
         raise InputError("rates: a measure is not finite at these states (a singular H or L)")
-    from .. import __version__
-
-    meta = {"gshlab_version": __version__, "command": command, "models": [m.label for m in models],
-            "material": material, "params": {m.label: dict(m.params) for m in models},
-            "effects": {m.label: sorted(m.effects_on) for m in models}, "options": jsonable_options(values),
-            "method": "probes of each model's rate form at the state (no integration)",
-            "convention": "compression positive, Mandel 6-vectors and 6x6 operators: GSH sigma_dot = H:D + "
-                          "Lambda |D|_eps, hypoplasticity sigma_dot = L:D + N |D| (N = -N of the tension-positive "
-                          "literature)",
-            "pairs": [[g.label, h.label] for g in gsh for h in partners], "states": states,
-            "states_left_out": left_out, "operators": operators,
-            "residuals": {"samples": int(values["samples"]), "seed": int(values["seed"]), "factors": list(FACTORS),
-                          "difference": f"4th-order central differences of the stress along the kinetic state "
-                                        f"rates, step {STEP:g} |u|"}}
-    return RatesRun(table, meta, envelopes=envelopes, states=states)
+    meta = _probe_meta(command, models, material, values)
+    meta.update({
+        "convention": "compression positive, Mandel 6-vectors and 6x6 operators: GSH sigma_dot = H:D + Lambda |D|_eps, "
+                      "hypoplasticity sigma_dot = L:D + N |D| (N = -N of the tension-positive literature)",
+        "pairs": [[g.label, h.label] for g in gsh for h in partners], "states": states, "states_left_out": left_out,
+        "operators": operators,
+        "residuals": {"samples": int(values["samples"]), "seed": int(values["seed"]), "factors": list(FACTORS),
+                      "difference": f"4th-order central differences of the stress along the kinetic state rates, "
+                                    f"step {STEP:g} |u|"}})
+    return ProbeRun(table, meta, extras={"envelopes": envelopes, "states": states})
 
 
 def summary(df, run) -> str:
