@@ -252,3 +252,19 @@ def test_the_q_p_limit_lines_follow_the_first_surface_with_p():
     far = limit_curve(gsh, 100.0, 800.0, E, points=8)
     beyond = far["p"] > saturation_pressure(k)  # 636 kPa: no limit line beyond it, one everywhere below
     assert beyond.sum() == 2 and np.isnan(far["q_tc"][beyond]).all() and np.isfinite(far["q_tc"][~beyond]).all()
+
+
+def test_kolymbas_isotropic_state_outside_its_bound_surface_from_both_sides():
+    """At T = −pI the four-constant equation gives L:I = −p(3C1 + C2) I and N = −(C3 p/3) I, so
+    |L⁻¹N| = √3|C3|/(3|3C1 + C2|), whatever p: 1941.6 is the |C3| where the isotropic state reaches the bound
+    surface for wu-dense-karlsruhe's C1, C2. Just inside it the surface has rows, just outside none and a note."""
+    par = get_material("karlsruhe").params["kolymbas"]
+    c3 = 3.0 * abs(3.0 * par["C1"] + par["C2"]) / math.sqrt(3.0)
+    r = gshlab.rates(model="gsh,kolymbas", material="karlsruhe", p0=[60.0, 300.0], samples=2)
+    assert r.norm_Linv_N.to_numpy() == pytest.approx(abs(par["C3"]) / c3, rel=1e-9)
+    for factor, has_rows in ((0.98, True), (1.02, False)):
+        y = gshlab.yield_surface(model="gsh,kolymbas", material="karlsruhe", p=100.0, lode_angles=3,
+                                 params={"kolymbas": {"C3": -factor * c3}})
+        rec = next(x for x in y.attrs["gshlab"]["surfaces"] if x["model"] == "kolymbas")
+        assert (rec["rows"] > 0) == has_rows and (len(rows(y, "kolymbas", "bound")) > 0) == has_rows
+        assert ("isotropic state at p = 100 kPa is outside the bound surface" in rec["note"]) != has_rows

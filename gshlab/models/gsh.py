@@ -936,11 +936,10 @@ class GSH(Model):
             where = "at every Lode angle" if len(at) == len(lodes) else f"at Lode angles {_angles_text(at)}"
             flow["note"] = (f"the stability cone comes first {where}: |b|_ε = {_span(b)} < 1 just inside it "
                             f"(σ_s/P = {cone:.6g})")
-        out = {"flow": _surface_entry(flow["rows"], flow["flow"], [True] * len(flow["rows"]), flow["note"])}
+        flow_entry = _surface_entry(flow["rows"], flow["flow"], [True] * len(flow["rows"]), flow["note"])
         if self.flags & _F_ALPHA1:
-            out["stability"] = _surface_entry([], [], [], "the stability cone of model gsh with ext_alpha1 is not "
-                                                          "implemented")
-            return {"stability": out["stability"], "flow": out["flow"]}
+            return {"stability": _surface_entry([], [], [], "the stability cone of model gsh with ext_alpha1 is not "
+                                                            "implemented"), "flow": flow_entry}
         A, B = self.stiffness_constants(e)
         rows, flows = zip(*(cone_state(p, th, A, B) for th in lodes))
         inside = set(flow["lodes"])
@@ -954,7 +953,7 @@ class GSH(Model):
                 f"at Lode angles {_angles_text(sorted(inside))}"
             note = (f"the flow surface lies inside the cone {where} (σ_s/P = {_span(ratios)} "
                     f"against {cone:.6g}): under stationary T_g the stress reaches it first")
-        return {"stability": _surface_entry(list(rows), list(flows), first, note), "flow": out["flow"]}
+        return {"stability": _surface_entry(list(rows), list(flows), first, note), "flow": flow_entry}
 
     def flow_direction(self, sig, e: float) -> np.ndarray:
         """The elastic flow direction at the Coulomb cone (§G3), a unit engine strain rate: see

@@ -559,13 +559,14 @@ def limit_surfaces(model: Model, p: float, lode_deg, e: float | None = None) -> 
     the Lode angles where it exists (:func:`limit_surface`), the unit flow directions B/|B| there, ``first`` (the only
     surface: always) and a note naming the Lode angles without one (or why there is none at all)."""
     e = _surface_void_ratio(model, e)
+    if np.linalg.norm(bound_direction(model, deviatoric_state(p, 0.0, 0.0), e)) >= 1.0:
+        return {"bound": {"rows": None, "flow": None, "first": None,
+                          "note": f"the isotropic state at p = {p:g} kPa is outside the bound surface"}}
     rows, flows, missing = [], [], []
     for th in np.atleast_1d(np.asarray(lode_deg, dtype=float)):
         try:
             row, B = _bound_state(model, p, float(th), e)
-        except InputError as err:
-            if "isotropic state" in str(err):  # the same at every Lode angle
-                return {"bound": {"rows": None, "flow": None, "first": None, "note": str(err)}}
+        except InputError as err:  # no bound surface before the tension cutoff at this Lode angle
             missing.append((float(th), str(err)))
             continue
         rows.append(row)
