@@ -308,7 +308,8 @@ def test_bad_campaigns_are_one_error_line_exit_2_and_write_nothing(cli, lab, tmp
 def test_the_global_search_needs_finite_bounds(cli, lab, tmp_path):
     path = _variant(lab, tmp_path, "hs = [1000.0, 9000.0]", "phi_c = [25.0, 40.0]")
     code, _, err = cli("calibrate", "--campaign", path, "--global")
-    assert code == 2 and one_error_line(err) and "finite bounds" in err and "for hs, ec0 (" in err, err
+    # the box it searches is the user's: n's admissible range (0, 1) is not a box a sand's n is looked for in
+    assert code == 2 and one_error_line(err) and "finite bounds" in err and "for hs, n, ec0 (" in err, err
 
 
 # ---------------------------------------------------------------------------------------------- the worked example

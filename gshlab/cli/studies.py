@@ -130,7 +130,7 @@ def run_sweep_command(test, kw: dict, own: dict) -> int:
 
 # ---------------------------------------------------------------------------------------------- calibrate
 CALIBRATE_OWN = ("data", "fit", "bounds", "columns", "data_model", "max_evals", "diff_step", "global_", "seed",
-                 "global_evals", "csv", "json", "plot")
+                 "global_evals", "starts", "quiet", "csv", "json", "plot")
 CALIBRATE_OUTPUTS = ("csv", "json", "plot")
 #: the (hidden) subcommand that ``gshlab calibrate --campaign FILE`` is routed to
 CAMPAIGN = "campaign"
@@ -141,15 +141,19 @@ def _search_params() -> list:
     o = click.Option
     return [
         o(["--max-evals"], type=click.IntRange(1, 1_000_000), default=None,
-          help="budget of residual evaluations of the least-squares search (default 100 per fitted parameter); a "
-               "search that reaches it has not converged (exit 1)"),
+          help="budget of residual evaluations of each least-squares fit (default 100 per fitted parameter); a "
+               "best fit that reaches it has not converged (exit 1)"),
+        o(["--starts"], type=click.IntRange(1, 1000), default=4, show_default=True,
+          help="at most this many local fits: from the start values, then from the best points of an exploration "
+               "of the bounds (or of the start values ÷× 2), until two reach the same cost; 1: least squares from "
+               "the start values only"),
         o(["--global", "global_"], is_flag=True, default=False,
           help="first a global search: differential evolution inside the bounds (every fitted parameter needs "
                "finite ones), then least squares from its best point"),
         o(["--global-evals"], type=click.IntRange(1, 10_000_000), default=None,
           help="budget of evaluations of the global search (default 2000 per fitted parameter)"),
         o(["--seed"], type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,
-          help="seed of the global search"),
+          help="seed of the exploration and of the global search"),
         o(["--diff-step"], type=click.FloatRange(1e-8, 0.5), default=1e-3, show_default=True,
           help="relative finite-difference step of the Jacobian"),
         o(["--csv", "csv"], default=None, help="write the fitted curves here (- = stdout)"),
@@ -157,6 +161,7 @@ def _search_params() -> list:
           help="write the fit report here (values, standard errors, RMS and R² per test and column, start values "
                "and where they came from)"),
         o(["--plot", "plot"], default=None, help="write measured against fitted curves here (PNG)"),
+        o(["--quiet", "-q"], is_flag=True, help="no progress line on the terminal"),
     ]
 
 
@@ -234,8 +239,8 @@ def run_calibrate_command(test, given: dict, own: dict) -> int:
     tests = curve_tests(list(own["data"]), test.name, given, own["columns"], "cli", own["data_model"])
     cal = fit_tests(tests, model, own["fit"], material=material, params=params, bounds=own["bounds"],
                     global_search=own["global_"], seed=own["seed"], max_evals=own["max_evals"],
-                    global_evals=own["global_evals"], diff_step=own["diff_step"], command=command_line(),
-                    source="cli")
+                    global_evals=own["global_evals"], diff_step=own["diff_step"], starts=own["starts"],
+                    progress=not own["quiet"], command=command_line(), source="cli")
     return finish_calibration(cal, outputs)
 
 
@@ -247,7 +252,8 @@ def _campaign_command() -> click.Command:
         outputs = OutputPlan({k: own[k] for k in CALIBRATE_OUTPUTS if own.get(k)})
         cal = calibrate_campaign(campaign, global_search=own["global_"], seed=own["seed"],
                                  max_evals=own["max_evals"], global_evals=own["global_evals"],
-                                 diff_step=own["diff_step"], command=command_line())
+                                 diff_step=own["diff_step"], starts=own["starts"], progress=not own["quiet"],
+                                 command=command_line(), options_from="cli")
         sys.exit(finish_calibration(cal, outputs))
 
     params = [click.Option(["--campaign"], required=True, metavar="FILE.toml",
@@ -281,24 +287,17 @@ def finish_calibration(cal, outputs) -> int:
     click.echo("\n".join(summary_lines(rep)), err=outputs.stdout_taken)
     if not ok:
         where = " (outputs saved as NAME.partial.*)" if outputs.paths else ""
-        click.echo(f"gshlab: the fit did not converge: {rep['optimizer']['message']}{where}", err=True)
+        what = "failed" if rep["optimizer"].get("failed") else "did not converge"
+        click.echo(f"gshlab: the fit {what}: {rep['optimizer']['message']}{where}", err=True)
         return 1
     return 0
 
 
 def summary_lines(rep: dict) -> list[str]:
     """What an engineer reads first: the values with their standard errors, the misfit per test and column."""
-    from ..studies.calibrate import count_tests
+    from ..studies.calibrate import summary_head
 
-    opt = rep["optimizer"]
-    glob = opt["global"]
-    searched = opt["local"]["evaluations"] + (glob["evaluations"] if glob else 0)
-    stages = (f"global search {glob['evaluations']}, " if glob else "") + \
-        f"least squares {opt['local']['evaluations']}, start and report {opt['evaluations'] - searched}"
-    search = f"{opt['evaluations']} evaluations ({stages})"
-    lines = [f"{rep['model']} fitted to {count_tests(t['kind'] for t in rep['tests'])}: {search}, "
-             f"{opt['model_runs']} model runs in {rep['seconds']:.1f} s, "
-             f"{'converged' if opt['success'] else 'NOT converged'} ({opt['message']})"]
+    lines = [summary_head(rep)]
     for name, f in rep["fitted"].items():
         err = f"± {f['std_error']:.3g}" if f["std_error"] is not None else "± ?"
         unit = f" {f['unit']}" if f["unit"] not in ("", "-") else ""

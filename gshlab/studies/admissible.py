@@ -36,7 +36,7 @@ def _vw(params: dict, starts: list[tuple[str, float, float]]) -> list[Margin]:
     ratio inside [e_d, e_i] at its start pressure, e_x = e_x0 exp[−(3p/h_s)^n]."""
     ed0, ec0, ei0 = params["ed0"], params["ec0"], params["ei0"]
     out = [Margin("ed0 < ec0", (ec0 - ed0) / ec0), Margin("ec0 < ei0", (ei0 - ec0) / ei0)]
-    if ed0 < ec0:
+    if ed0 < ec0 and ed0 < ei0:  # else the base of the power is negative (and the order is violated anyway)
         s = math.sin(math.radians(params["phi_c"]))
         a = math.sqrt(3.0) * (3.0 - s) / (2.0 * math.sqrt(2.0) * s)
         den = 3.0 + a * a - math.sqrt(3.0) * a * ((ei0 - ed0) / (ec0 - ed0)) ** params["alpha"]
@@ -51,6 +51,16 @@ def _vw(params: dict, starts: list[tuple[str, float, float]]) -> list[Margin]:
 
 
 CONDITIONS = {"vw": _vw}
+
+#: per model, chains of parameters that must increase along the chain (and whether strictly): the search maps them
+#: onto a box (:class:`gshlab.studies.search.Coordinates`), so that an optimiser meets them as bounds it can slide
+#: along, not as a penalty wall it stalls at
+ORDERS = {"vw": ((("ed0", "ec0", "ei0"), True), (("mT", "mR"), False))}
+
+
+def orders(model: str) -> tuple:
+    """The ordered chains of ``model`` (base name): ((names, strict), ...)."""
+    return ORDERS.get(model, ())
 
 
 def margins(model: str, params: dict, starts) -> list[Margin]:

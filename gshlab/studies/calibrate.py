@@ -128,7 +128,11 @@ SEARCH_OPTIONS = {o.name: o for o in (
     Option("global_evals", "int", None, "limit of residual evaluations of the global search", low=1,
            high=100_000_000),
     Option("diff_step", "float", DIFF_STEP, "relative finite-difference step of the Jacobian", low=1e-8, high=0.5),
-    Option("seed", "int", 0, "seed of the global search", low=0, high=2**63 - 1),
+    Option("seed", "int", 0, "seed of the exploration and of the global search", low=0, high=2**63 - 1),
+    Option("starts", "int", 4, "at most this many local fits: from the start values, then from the best points of "
+           "an exploration, until two reach the same cost (1: least squares from the start values only)", low=1,
+           high=1000),
+    Option("global_search", "bool", False, "differential evolution inside the bounds first"),
 )}
 
 
@@ -230,10 +234,10 @@ def count_tests(kinds) -> str:
 # ---------------------------------------------------------------------------------------------- residuals
 def read_at(s_sim, frame, cols: list[str], s) -> np.ndarray:
     """The simulated columns (of a table, or a dict of arrays with ``segment``) at path coordinates ``s``, shape
-    (len(s), len(cols)): a cubic spline through the rows of each segment (reversals are segment boundaries, so no
-    spline crosses a kink); beyond the simulated end (a run that stopped at a limit) its last value."""
-    from scipy.interpolate import CubicSpline
-
+    (len(s), len(cols)): within each segment (reversals are segment boundaries, so nothing is read across a kink)
+    the cubic through the four rows around each point — exact at the rows, an error of order h⁴ between them like a
+    spline's, without its linear solve —, linear where a segment has fewer than four rows; beyond the simulated end
+    (a run that stopped at a limit) its last value."""
     y = np.column_stack([np.asarray(frame[c], float) for c in cols])
     seg = np.asarray(frame["segment"])
     s = np.clip(np.asarray(s, float), s_sim[0], s_sim[-1])
@@ -247,7 +251,7 @@ def read_at(s_sim, frame, cols: list[str], s) -> np.ndarray:
         sel = ~done & (s <= xs[-1])
         if sel.any():
             if len(xs) >= 4 and np.all(np.diff(xs) > 0.0):
-                out[sel] = CubicSpline(xs, ys, axis=0)(s[sel])
+                out[sel] = _cubic(xs, ys, s[sel])
             else:
                 out[sel] = np.column_stack([np.interp(s[sel], xs, ys[:, j]) for j in range(len(cols))])
             done |= sel
@@ -256,16 +260,63 @@ def read_at(s_sim, frame, cols: list[str], s) -> np.ndarray:
     return out
 
 
-class _Problem:
-    """The residual function over all tests, and its bookkeeping (evaluations, runs, penalties)."""
+def _cubic(xs, ys, q) -> np.ndarray:
+    """Lagrange cubic through the four rows (xs increasing) around each point q: rows k−2 … k+1 for q in
+    (xs[k−1], xs[k]], shifted inwards at the ends."""
+    j = np.clip(np.searchsorted(xs, q) - 2, 0, len(xs) - 4)[:, None] + np.arange(4)
+    x = xs[j]
+    w = np.ones_like(x)
+    for m in range(4):
+        for k in range(4):
+            if k != m:
+                w[:, m] *= (q - x[:, k]) / (x[:, m] - x[:, k])
+    return np.einsum("qm,qmc->qc", w, ys[j])
 
-    def __init__(self, tests, model, names, overrides, all_params, command):
+
+@dataclass
+class _Recipe:
+    """How to run one test at other parameters without its lab function: what its lab run built at one trial (the
+    model's class, effects, label and material; the path and start, which do not depend on the parameters) and the
+    run's settings; the lab run is the reference (tests/test_calibrate.py compares the two)."""
+
+    cls: type
+    effects: list
+    label: str
+    material: str | None
+    params: dict
+    path: object
+    start: object
+    settings: tuple  # integrator, tol, max_steps
+    pore_pressure: bool
+
+    @classmethod
+    def of(cls, res, values) -> "_Recipe":
+        m = res.model
+        return cls(type(m), sorted(m.effects_on), m.label, getattr(m, "material", None), dict(m.params), res.path,
+                   res.start, (values["integrator"], values["tol"], values["max_steps"]), "u_pore" in res.extra)
+
+    def model(self, params: dict):
+        m = self.cls({**self.params, **params}, effects=self.effects)
+        m.label, m.material = self.label, self.material
+        return m
+
+
+class _Problem:
+    """The residual function over all tests, and its bookkeeping (evaluations, runs, penalties, failures)."""
+
+    def __init__(self, tests, model, names, overrides, all_params, command, progress=None):
         self.tests, self.model, self.names, self.command = tests, model, names, command
         self.overrides, self.all_params = dict(overrides), dict(all_params)
         self.base = model.split("+")[0]
-        self.evaluations = self.simulations = self.penalised = self.failed = self.short = 0
+        self.evaluations = self.simulations = self.penalised = self.refused = self.short = 0
+        #: runs that failed (kind "failure": the step budget, the step size, a singular control) and the first ones
+        self.failed = 0
+        self.failures: list[str] = []
         self.last_error = ""
         self.warnings: set = set()
+        self.dropped: dict = {}  # effect -> (largest estimate, tests) over the audited (fitted) runs that warned
+        self.recipes: list = [None] * len(tests)
+        self.progress = progress
         self.s_meas = [t.coordinate(t.data, t.origin()) for t in tests]
         self.measured = [{c: t.data[c].to_numpy(float) for c in t.columns} for t in tests]
         self.spans = [{c: float(np.ptp(y)) for c, y in m.items()} for m in self.measured]
@@ -277,6 +328,7 @@ class _Problem:
         ends = np.cumsum(sizes)
         self.blocks = [slice(int(e - n), int(e)) for e, n in zip(ends, sizes)]
         self.size = int(sum(sizes))  # residuals per evaluation
+        self._last = (None, None)  # (x bytes, residuals) of the last evaluation
 
     def params(self, x) -> dict:
         """The parameter overrides of a trial (the material gives the rest)."""
@@ -293,44 +345,142 @@ class _Problem:
         t = self.tests[k]
         return np.concatenate([np.full(len(t.data), level * self.weights[k][c]) for c in t.columns])
 
-    def simulate(self, k: int, x, table: bool = False, audit: bool = False):
-        """One test's run at trial ``x``: its table (a DataFrame) where ``table``, else just its columns as arrays
-        (the optimiser's loop reads a few columns of thousands of runs); the lab's audit only where asked."""
-        from ..tensor import axisym_columns
+    def _lab(self, k: int, x, table: bool, audit: bool):
+        """One test's run at trial ``x`` by its lab function (the reference, and the first run of each test, which
+        leaves the recipe of the faster runs): (its table where ``table``, else its columns as arrays, or None where
+        the model refuses the trial; whether it can be compared: not refused, not failed). The lab's audit only where
+        asked."""
         from ..tests_lab.common import audit_disabled
 
         t = self.tests[k]
         self.simulations += 1
-        with contextlib.redirect_stderr(io.StringIO()), (contextlib.nullcontext() if audit else audit_disabled()):
-            run = t.kind.lab_run(dict(t.args, params=self.params(x)), t.source, self.command)
-        for r in run.results:
-            self.warnings.update(r.warnings)
-        if table:
-            return run.frame()
-        res = run.results[0]  # calibrate runs one model: the columns of Result.frame()
-        return {**axisym_columns(res.stress, res.strain), "e": res.void_ratio, **res.extra, "segment": res.segment}
+        try:
+            with contextlib.redirect_stderr(io.StringIO()), \
+                    (contextlib.nullcontext() if audit else audit_disabled()):
+                run = t.kind.lab_run(dict(t.args, params=self.params(x)), t.source, self.command)
+        except InputError as e:
+            self._refuse(k, e)
+            return None, False
+        res = run.results[0]  # calibrate runs one model
+        if self.recipes[k] is None:
+            self.recipes[k] = _Recipe.of(res, t.values)
+        if audit:
+            self._audited(k, res)
+        ok = not self._failed(k, res)
+        return (run.frame() if table else self._columns(res, self.recipes[k])), ok
+
+    def _audited(self, k: int, res) -> None:
+        self.warnings.update(res.warnings)
+        for eff, v in res.dropped.items():
+            if any(f"'{eff}'" in w for w in res.warnings):
+                big, names = self.dropped.get(eff, (0.0, []))
+                self.dropped[eff] = (max(big, float(v)), names + [self.tests[k].name])
+
+    def _refuse(self, k: int, e: InputError) -> None:
+        self.refused += 1
+        self.last_error = f"{self.tests[k].name}: {e}"
+
+    def _failed(self, k: int, res) -> bool:
+        if res.stopped is None or res.stopped.kind != "failure":
+            return False
+        self.failed += 1
+        if len(self.failures) < 3:
+            self.failures.append(f"{self.tests[k].name}: {res.stopped.reason} ({res.stopped.message})")
+        return True
+
+    @staticmethod
+    def _columns(res, recipe) -> dict:
+        from ..tensor import axisym_columns
+        from ..tests_lab.common import pore_pressure
+
+        cols = {**axisym_columns(res.stress, res.strain), "e": res.void_ratio, "segment": res.segment}
+        if recipe.pore_pressure:
+            cols.update(pore_pressure(res))
+        return cols
+
+    def _batch(self, jobs: list) -> list:
+        """The runs (test k, trial x) by their recipes, as batches of :func:`gshlab.tests_lab.batch.simulate_many`
+        (one per run settings); their columns, or None where the model refuses the trial or the run failed."""
+        from ..tests_lab.batch import simulate_many
+
+        out: list = [None] * len(jobs)
+        groups: dict = {}
+        for j, (k, x) in enumerate(jobs):
+            recipe = self.recipes[k]
+            try:
+                model = recipe.model(self.params(x))
+            except InputError as e:
+                self._refuse(k, e)
+                continue
+            groups.setdefault(recipe.settings, []).append((j, (model, recipe.path, recipe.start)))
+        for (integrator, tol, max_steps), members in groups.items():
+            runs = [r for _, r in members]
+            self.simulations += len(runs)
+            try:
+                results = simulate_many(runs, integrator=integrator, tol=tol, max_steps=max_steps)
+            except InputError:  # a start the model refuses at this trial: run them one by one to know which
+                results = []
+                for run in runs:
+                    try:
+                        results.append(simulate_many([run], integrator=integrator, tol=tol, max_steps=max_steps)[0])
+                    except InputError as e:
+                        results.append(e)
+            for (j, _), res in zip(members, results):
+                k = jobs[j][0]
+                if isinstance(res, InputError):
+                    self._refuse(k, res)
+                elif not self._failed(k, res):
+                    out[j] = self._columns(res, self.recipes[k])
+        return out
 
     def residuals(self, x, keep: list | None = None, audit: bool = False) -> np.ndarray:
-        """Weighted residuals at trial ``x``; with ``keep`` the simulated tables are appended to it."""
+        """Weighted residuals at trial ``x``; with ``keep`` the simulated tables are appended to it (by the lab
+        functions, audited where ``audit``)."""
+        x = np.asarray(x, float)
+        if keep is None and self._last[0] == x.tobytes():
+            return self._last[1]
+        r = self.residuals_many([x], keep, audit)[0]
+        self._last = (x.tobytes(), r)
+        return r
+
+    def residuals_many(self, X, keep: list | None = None, audit: bool = False) -> list:
+        """The weighted residuals of several trials, their runs simulated as one batch."""
         from .admissible import violation
 
-        self.evaluations += 1
-        ok, amount, _ = violation(self.margins(x))
-        if not ok:
-            self.penalised += 1
-            if keep is not None:
-                keep.extend([None] * len(self.tests))
-            return np.concatenate([self._penalty(k, PENALTY * (1.0 + amount)) for k in range(len(self.tests))])
+        n_tests = len(self.tests)
+        out: list = [None] * len(X)
+        sims: dict = {}
+        jobs = []
+        for i, x in enumerate(X):
+            self.evaluations += 1
+            ok, amount, _ = violation(self.margins(x))
+            if not ok:
+                self.penalised += 1
+                if keep is not None:
+                    keep.extend([None] * n_tests)
+                out[i] = np.concatenate([self._penalty(k, PENALTY * (1.0 + amount)) for k in range(n_tests)])
+                continue
+            for k in range(n_tests):
+                if keep is not None or self.recipes[k] is None:
+                    sim, ok = self._lab(k, x, table=keep is not None, audit=audit)
+                    if keep is not None:
+                        keep.append(sim)
+                    sims[i, k] = sim if ok else None
+                else:
+                    jobs.append((i, k))
+        for (i, k), sim in zip(jobs, self._batch([(k, X[i]) for i, k in jobs])):
+            sims[i, k] = sim
+        for i in range(len(X)):
+            if out[i] is None:
+                out[i] = self._compare(i, sims)
+            if self.progress is not None:
+                self.progress.tick(self.evaluations, 0.5 * float(out[i] @ out[i]))
+        return out
+
+    def _compare(self, i: int, sims: dict) -> np.ndarray:
         out = []
         for k, t in enumerate(self.tests):
-            try:
-                sim = self.simulate(k, x, table=keep is not None, audit=audit)
-            except InputError as e:
-                self.failed += 1
-                self.last_error = f"{t.name}: {e}"
-                sim = None
-            if keep is not None:
-                keep.append(sim)
+            sim = sims[i, k]
             if sim is None or len(sim["segment"]) < 2:
                 out.append(self._penalty(k, PENALTY))
                 continue
@@ -346,6 +496,25 @@ class _Problem:
     def cost(self, x) -> float:
         r = self.residuals(x)
         return 0.5 * float(r @ r)
+
+    def costs(self, X) -> np.ndarray:
+        return np.array([0.5 * float(r @ r) for r in self.residuals_many(X)])
+
+    def jacobian(self, u, coords, diff_step: float) -> np.ndarray:
+        """Forward differences of the residuals in the search coordinates at ``u``, the columns as one batch: the
+        step diff_step times the coordinate's scale (its magnitude; a fraction's range), away from the bounds."""
+        u = np.asarray(u, float)
+        r0 = self.residuals(coords.to_x(u))
+        h = diff_step * coords.scale(u)
+        lo, hi = coords.bounds
+        h = np.where(u + h > hi, -h, h)
+        X = []
+        for j in range(len(u)):
+            v = u.copy()
+            v[j] += h[j]
+            X.append(coords.to_x(v))
+        R = self.residuals_many(X)
+        return np.column_stack([(R[j] - r0) / h[j] for j in range(len(u))])
 
 
 # ---------------------------------------------------------------------------------------------- bounds
@@ -377,7 +546,7 @@ def parse_bounds(items, source: str = "cli") -> dict:
     return out
 
 
-def _bounds(model_cls, names, user: dict, x0, source: str) -> tuple[np.ndarray, np.ndarray, list]:
+def _bounds(model_cls, names, user: dict, source: str) -> tuple[np.ndarray, np.ndarray, list]:
     """Admissible ranges of the Param declarations (open ends nudged inwards), narrowed by the user's bounds; and the
     user's bounds that reached beyond the admissible range (clipped to it)."""
     where = "--bounds" if source == "cli" else "bounds"
@@ -400,51 +569,59 @@ def _bounds(model_cls, names, user: dict, x0, source: str) -> tuple[np.ndarray, 
             raise InputError(f"{where} {n}: empty range [{a:g}, {b:g}] within the admissible one")
         lo.append(a)
         hi.append(b)
-    lo, hi = np.array(lo), np.array(hi)
-    for n, v, a, b in zip(names, x0, lo, hi):
-        if not a <= v <= b:
-            how = "--param" if source == "cli" else "params"
-            raise InputError(f"start value {n} = {v:g} lies outside its bounds [{a:g}, {b:g}]: set it with {how}")
-    return lo, hi, clipped
+    return np.array(lo), np.array(hi), clipped
 
 
-def _inside(names, x0, lo, hi) -> tuple[np.ndarray, list[str]]:
-    """Start values on a bound are moved a little inside (0.1 % of the range, or of max(1, |bound|) for a half-open
-    one): the trust-region reflective method scales its steps by the distance to the bounds and would not move."""
-    x = np.array(x0, dtype=float)
-    moved = []
-    for i, n in enumerate(names):
-        width = (hi[i] - lo[i]) if math.isfinite(hi[i] - lo[i]) else max(1.0, abs(lo[i]) if math.isfinite(lo[i])
-                                                                             else abs(hi[i]))
-        d = 1e-3 * width
-        if x[i] - lo[i] < d:
-            x[i] = lo[i] + d
-            moved.append(n)
-        elif hi[i] - x[i] < d:
-            x[i] = hi[i] - d
-            moved.append(n)
-    return x, moved
+def _start(names, given, coords, units) -> tuple[np.ndarray, list[str]]:
+    """The search's start: the given start values, each moved into its bounds where it lies outside one, and off a
+    bound it lies on (:meth:`Coordinates.interior`); a note for every value moved, saying from where to where."""
+    lo, hi = coords.lo, coords.hi
+    inside = np.clip(given, lo, hi)
+    x = coords.to_x(coords.interior(coords.to_u(inside)))
+    notes = []
+    for j, n in enumerate(names):
+        g, v = float(given[j]), float(x[j])
+        if abs(v - g) <= 1e-12 * max(abs(g), 1e-300):
+            x[j] = g
+            continue
+        unit = f" {units[n]}" if units[n] not in ("", "-") else ""
+        where = (f"outside its bounds [{lo[j]:g}, {hi[j]:g}]" if not lo[j] <= g <= hi[j] else
+                 f"on (or within 0.1 % of) a bound of [{lo[j]:g}, {hi[j]:g}] or of its order with the other "
+                 "parameters, where least squares would not move")
+        notes.append(f"the start value {n} = {g:g}{unit} lay {where}: the search started at {v:.6g}{unit}")
+    return x, notes
 
 
 # ---------------------------------------------------------------------------------------------- the fit
+#: runs that fail (not a physical limit: the step budget, the step size) in more than this share of the search's
+#: runs make its picture of the cost unreliable: the fit is not converged (exit 1)
+FAILED_SHARE = 0.1
+
+
 def fit_tests(tests: list[MeasuredTest], model, fit, *, material=None, params=None, bounds=None,
               global_search: bool = False, seed: int = 0, max_evals: int | None = None,
-              global_evals: int | None = None, diff_step: float = DIFF_STEP, command: str = "calibrate",
-              source: str = "api", campaign: str | None = None) -> Calibration:
+              global_evals: int | None = None, diff_step: float = DIFF_STEP, starts: int | None = None,
+              progress: bool = False, command: str = "calibrate", source: str = "api",
+              options_from: str | None = None, campaign: str | None = None) -> Calibration:
     """Fit parameters ``fit`` of ``model`` (one spec, e.g. ``vw`` or ``vw+igs``) jointly to ``tests``; ``material``
     and ``params`` give the start values and the parameters not fitted; ``source`` says how the user spelled
-    things (``cli``, ``toml``, ``api``)."""
-    from scipy.optimize import least_squares
-
+    things (``cli``, ``toml``, ``api``), ``options_from`` how the search's options were given (default ``source``;
+    a campaign's come from the command line or Python). ``starts``: at most this many local fits (default
+    :data:`gshlab.studies.search.STARTS`; 1: least squares from the start values only); ``progress``: a progress
+    line on a terminal's stderr."""
     from ..models.registry import model_class
     from ..tests_lab.common import build_models, material_params, model_specs, parse_models, spec_parts
+    from .admissible import orders, violation
+    from .search import STARTS, Coordinates, Progress
 
     clock = time.perf_counter()
-    settings = {"max_evals": max_evals, "global_evals": global_evals, "diff_step": diff_step, "seed": seed}
+    options_from = options_from or ("api" if source == "toml" else source)
+    settings = {"max_evals": max_evals, "global_evals": global_evals, "diff_step": diff_step, "seed": seed,
+                "starts": STARTS if starts is None else starts, "global_search": global_search}
     for name, value in settings.items():
-        settings[name] = SEARCH_OPTIONS[name].check(value, source)
-    max_evals, global_evals, diff_step, seed = (settings[k] for k in ("max_evals", "global_evals", "diff_step",
-                                                                       "seed"))
+        settings[name] = SEARCH_OPTIONS[name].check(value, options_from)
+    max_evals, global_evals, diff_step, seed, starts, global_search = (
+        settings[k] for k in ("max_evals", "global_evals", "diff_step", "seed", "starts", "global_search"))
     specs = parse_models(model)
     if len(specs) != 1:
         raise InputError(f"calibrate fits one model: give exactly one {spelled('model', source)}")
@@ -478,50 +655,73 @@ def fit_tests(tests: list[MeasuredTest], model, fit, *, material=None, params=No
     m0 = models0[0]
     overrides = _model_overrides(model, tests[0].values.get("params"))
     all_params = dict(m0.params)
-    x0 = np.array([all_params[n] for n in names], dtype=float)
-    lo, hi, clipped = _bounds(cls, names, user_bounds, x0, source)
-    x0, moved = _inside(names, x0, lo, hi)
-    global_budget = _global_budget(names, lo, hi, global_evals, source) if global_search else None
+    given = np.array([all_params[n] for n in names], dtype=float)
+    lo, hi, clipped = _bounds(cls, names, user_bounds, source)
+    base = spec_parts(model)[0]
+    coords = Coordinates(names, lo, hi, orders(base), all_params)
     problem = _Problem(tests, model, names, overrides, all_params, command)
-    from .admissible import violation
-
-    ok, _, broken = violation(problem.margins(x0))
+    how = "--param" if source == "cli" else "params"
+    ok, _, broken = violation(problem.margins(given))
     if not ok:
         raise InputError(f"the start values are not admissible for {model}: {'; '.join(broken)} (set other start "
-                         f"values with {'--param' if source == 'cli' else 'params'})")
-    initial_frames: list = []
-    r0 = problem.residuals(x0, keep=initial_frames)
-    if problem.failed:
-        raise InputError(f"the simulation cannot run at the start values: {problem.last_error}")
+                         f"values with {how})")
+    units = {p.name: p.unit for p in cls.parameters}
+    x0, moved = _start(names, given, coords, units)
+    ok, _, broken = violation(problem.margins(x0))
+    if not ok:
+        raise InputError(f"the start values moved into the bounds are not admissible for {model}: "
+                         f"{'; '.join(broken)} (set start values inside the bounds with {how})")
+    global_budget = _global_budget(names, user_bounds, global_evals, source, options_from) if global_search \
+        else None
+    budget = max_evals or 100 * len(names)
 
-    x_scale = np.where(x0 != 0.0, np.abs(x0), 1.0)
-    de_report, x_start = None, x0
-    if global_search:
-        de_report, x_start = _global(problem, names, x0, lo, hi, seed, global_budget)
-        x_start, _ = _inside(names, x_start, lo, hi)
-    local_evals0 = problem.evaluations
-    n = len(names)
-    budget = max_evals or 100 * n
-    res = least_squares(problem.residuals, x_start, bounds=(lo, hi), x_scale=x_scale, diff_step=diff_step,
-                        method="trf", max_nfev=budget)
-    local_evals = problem.evaluations - local_evals0
-    fitted_frames: list = []
-    r = problem.residuals(res.x, keep=fitted_frames, audit=True)
-    jac, jac_error = _jacobian(problem, res.x, r, lo, hi, diff_step)
-    search = {"local": {"method": "scipy.optimize.least_squares (trf)", "success": bool(res.success),
-                        "status": int(res.status), "message": str(res.message), "evaluations": local_evals,
-                        "max_evals": budget, "jacobian_evaluations": int(res.njev or 0)},
-              "global": de_report}
+    bar = Progress(progress)
+    problem.progress = bar
+    try:
+        bar.set_stage("the start values")
+        initial_frames: list = []
+        r0 = problem.residuals(x0, keep=initial_frames)
+        if problem.refused:
+            raise InputError(f"the simulation cannot run at the start values: {problem.last_error}")
+        verdict = None
+        if problem.failed:
+            verdict = (f"the simulation failed at the start values in {problem.failed} of {len(tests)} tests "
+                       f"({'; '.join(problem.failures)}): nothing was fitted")
+            search = {"local": None, "global": None, "starts": None}
+            x_fit, search_stats = x0, (0, 0)
+        else:
+            from .search import SAMPLES_PER_PARAMETER
+
+            search = _search(problem, coords, names, x0, lo, hi, set(user_bounds), all_params, orders(base),
+                             global_search, seed, global_budget, budget, diff_step, starts,
+                             SAMPLES_PER_PARAMETER * len(names), options_from, bar)
+            x_fit = search.pop("x")
+            search_stats = (problem.failed, problem.simulations)
+        bar.set_stage("the report")
+        fitted_frames: list = []
+        failed_before = problem.failed
+        r = problem.residuals(x_fit, keep=fitted_frames, audit=True)
+        failed_fit = problem.failed - failed_before
+        if verdict is None and failed_fit:
+            verdict = (f"the simulation failed at the fitted values in {failed_fit} of {len(tests)} tests "
+                       f"({'; '.join(problem.failures[-failed_fit:])})")
+        elif verdict is None and search_stats[0] > FAILED_SHARE * search_stats[1]:
+            verdict = (f"{search_stats[0]} of the search's {search_stats[1]} runs failed (more than "
+                       f"{FAILED_SHARE:.0%}; first: {problem.failures[0]}): the cost it minimised is unreliable")
+        jac, jac_error = (None, None) if verdict and (search["local"] is None or failed_fit) else \
+            _jacobian(problem, x_fit, r, lo, hi, diff_step)
+    finally:
+        bar.close()
     head = {"gshlab_version": __version__, "command": command, "campaign": campaign, "model": model,
             "material": material_params(spec_parts(model)[0], material0)[1]}
-    report = _report(head, res, jac, jac_error, r, r0, problem, names, x0, lo, hi, cls, fitted_frames, search)
-    if moved:
-        report["notes"].append(f"start value(s) on a bound moved 0.1 % inside: {', '.join(moved)}")
+    report = _report(head, x_fit, jac, jac_error, r, r0, problem, names, x0, given, lo, hi, cls, fitted_frames,
+                     search, verdict)
+    report["notes"][:0] = moved
     if clipped:
         report["notes"].append(f"bounds of {', '.join(clipped)} reached beyond the admissible range and were "
                                "clipped to it")
     report["seconds"] = time.perf_counter() - clock
-    values = {n: float(v) for n, v in zip(names, res.x)}
+    values = {n: float(v) for n, v in zip(names, x_fit)}
     return Calibration(model, names, values, {n: float(v) for n, v in zip(names, x0)}, report, tests,
                        fitted_frames, initial_frames)
 
@@ -534,9 +734,9 @@ def _model_overrides(model: str, params) -> dict:
     return split_overrides([model], params)[model]
 
 
-def _global_budget(names, lo, hi, global_evals, source) -> int:
-    """The global search's budget of evaluations, checked before any work (finite bounds, two generations)."""
-    open_ = [n for n, a, b in zip(names, lo, hi) if not (math.isfinite(a) and math.isfinite(b))]
+def _global_budget(names, user_bounds, global_evals, source, options_from) -> int:
+    """The global search's budget of evaluations, checked before any work (bounds given, two generations)."""
+    open_ = [n for n in names if n not in user_bounds or None in user_bounds[n]]
     if open_:
         how = "--bounds NAME=LOW:HIGH" if source == "cli" else "[bounds] NAME = [LOW, HIGH]"
         raise InputError(f"a global search needs finite bounds for every fitted parameter; give them for "
@@ -549,9 +749,90 @@ def _global_budget(names, lo, hi, global_evals, source) -> int:
     return budget
 
 
-def _global(problem, names, x0, lo, hi, seed, budget) -> tuple[dict, np.ndarray]:
-    """Differential evolution inside the bounds; (its report, its best point)."""
-    from scipy.optimize import differential_evolution
+def _search(problem, coords, names, x0, lo, hi, bounded, all_params, chains, global_search, seed, global_budget,
+            budget, diff_step, starts, samples, options_from, bar) -> dict:
+    """The search: differential evolution then least squares from its best point (``global_search``), or least
+    squares from the start values and from the best points of an exploration until two fits agree or ``starts``
+    have run. Returns the best point ``x`` and the stages' reports (``local``, ``global``, ``starts``)."""
+    from .search import AGREE, AGREEING, Coordinates, exploration_box, local_fit, sample
+
+    W = sum(t.weight for t in problem.tests)
+    floor = 0.5 * DE_RMS ** 2 * W  # costs below this are noise-free fits: they agree whatever their ratio
+
+    def fit(x, origin):
+        bar.set_stage(f"least squares from {origin}")
+        before = problem.evaluations
+        out = local_fit(problem.residuals, lambda u, c: problem.jacobian(u, c, diff_step), coords, x, budget)
+        out.update(origin=origin, start={n: float(v) for n, v in zip(names, x)},
+                   evaluations=problem.evaluations - before)
+        return out
+
+    glob, explore = None, None
+    if global_search:
+        bar.set_stage("the global search")
+        glob, x_de = _global(problem, coords, names, x0, seed, global_budget)
+        fits = [fit(x_de, "the global search's best point")]
+    else:
+        candidates = []
+        if starts > 1:
+            box_lo, box_hi = exploration_box(names, x0, lo, hi, bounded)
+            try:
+                box = Coordinates(names, box_lo, box_hi, chains, all_params)
+            except InputError:  # the neighbourhood misses the order (a start near its edge): the bounds' box
+                box_lo, box_hi = lo, hi
+                box = Coordinates(names, lo, hi, chains, all_params)
+            X = sample(box, samples, seed)
+            bar.set_stage(f"exploring {len(X)} points")
+            before = problem.evaluations
+            costs = problem.costs(X) if len(X) else np.zeros(0)
+            penalty = 0.5 * PENALTY ** 2 * W
+            usable = [int(i) for i in np.argsort(costs, kind="stable") if costs[i] < penalty]
+            candidates = [X[i] for i in usable]
+            explore = {"method": "scrambled Sobol sample of the exploration box (log-uniform where it spans more "
+                                 "than a factor 10), evaluated as one batch",
+                       "box": {n: [float(a), float(b)] for n, a, b in zip(names, box_lo, box_hi)},
+                       "box_source": {n: ("bounds" if n in bounded and math.isfinite(a) and math.isfinite(b) else
+                                          "start value ÷× 2 within the bounds")
+                                      for n, a, b in zip(names, lo, hi)},
+                       "points": len(X), "admissible": len(usable), "evaluations": problem.evaluations - before,
+                       "seed": seed, "best_cost": float(costs[usable[0]]) if usable else None}
+        fits = [fit(x0, "the start values")]
+        for k, x in enumerate(candidates):
+            best = min(f["cost"] for f in fits)
+            agree = sum(f["cost"] <= best * (1.0 + AGREE) + floor for f in fits)
+            if len(fits) >= starts or agree >= AGREEING:
+                break
+            fits.append(fit(x, f"sampled point {k + 1} of {len(candidates)}"))
+    best_i = min(range(len(fits)), key=lambda i: fits[i]["cost"])
+    best = fits[best_i]
+    reached = sum(f["cost"] <= best["cost"] * (1.0 + AGREE) + floor for f in fits)
+    local = {"method": "scipy.optimize.least_squares (trf) in the search coordinates (gshlab.studies.search), "
+                       "Jacobian by forward differences as one batch",
+             "success": best["success"], "status": best["status"], "message": best["message"],
+             "evaluations": sum(f["evaluations"] for f in fits), "max_evals": budget,
+             "jacobian_evaluations": sum(f["jacobians"] for f in fits), "fits": len(fits)}
+    report = {"x": best["x"], "local": local, "global": glob}
+    report["starts"] = {
+        "max_fits": 1 if global_search else starts, "agree": AGREE, "reached_best": reached, "best": best_i,
+        "exploration": explore,
+        "fits": [{"origin": f["origin"], "start": f["start"], "cost": f["cost"],
+                  "values": {n: float(v) for n, v in zip(names, f["x"])}, "success": f["success"],
+                  "message": f["message"], "evaluations": f["evaluations"]} for f in fits],
+        "wider": _wider(starts, global_search, options_from)}
+    return report
+
+
+def _wider(starts: int, global_search: bool, options_from: str) -> str:
+    """How to search wider than this search did, spelled for where its options came from."""
+    more = max(2 * starts, 8)
+    if options_from == "cli":
+        return f"--starts {more}" + ("" if global_search else " or --global (with --bounds for every parameter)")
+    return f"starts={more}" + ("" if global_search else " or global_search=True (with bounds for every parameter)")
+
+
+def _global(problem, coords, names, x0, seed, budget) -> tuple[dict, np.ndarray]:
+    """Differential evolution inside the bounds, in the search coordinates; (its report, its best point)."""
+    from .search import differential_evolution
 
     members = DE_POPSIZE * len(names)
     maxiter = budget // members - 1  # the initial population is one generation
@@ -559,13 +840,13 @@ def _global(problem, names, x0, lo, hi, seed, budget) -> tuple[dict, np.ndarray]
     tol = max(0.01, math.sqrt(2.0 / dof))
     atol = 0.5 * DE_RMS ** 2 * sum(t.weight for t in problem.tests)
     before = problem.evaluations
-    de = differential_evolution(problem.cost, list(zip(lo, hi)), seed=seed, popsize=DE_POPSIZE, maxiter=maxiter,
-                                tol=tol, atol=atol, polish=False, x0=np.clip(x0, lo, hi), updating="immediate")
-    report = {"method": "scipy.optimize.differential_evolution (best1bin, Latin hypercube start, x0 a member)",
+    x, de = differential_evolution(problem.cost, coords, x0, seed, maxiter, DE_POPSIZE, tol, atol)
+    report = {"method": "scipy.optimize.differential_evolution (best1bin, Latin hypercube start, x0 a member) in "
+                        "the search coordinates",
               "success": bool(de.success), "message": str(de.message), "evaluations": problem.evaluations - before,
               "max_evals": budget, "generations": int(de.nit), "population": members, "seed": seed,
-              "tol": tol, "best_cost": float(de.fun), "best": {k: float(v) for k, v in zip(names, de.x)}}
-    return report, np.asarray(de.x, float)
+              "tol": tol, "best_cost": float(de.fun), "best": {k: float(v) for k, v in zip(names, x)}}
+    return report, np.asarray(x, float)
 
 
 def _jacobian(problem, x, r, lo, hi, diff_step) -> tuple[np.ndarray, np.ndarray]:
@@ -596,20 +877,22 @@ def _jacobian(problem, x, r, lo, hi, diff_step) -> tuple[np.ndarray, np.ndarray]
 
 
 # ---------------------------------------------------------------------------------------------- the report
-def _report(head, res, jac, jac_error, r, r0, problem, names, x0, lo, hi, cls, fitted_frames, search) -> dict:
+def _report(head, x, jac, jac_error, r, r0, problem, names, x0, given, lo, hi, cls, fitted_frames, search,
+            verdict) -> dict:
     m, n = len(r), len(names)
-    # judged on relative sensitivities (columns times the parameters' scale of the fit), so units do not matter
-    scale = np.where(x0 != 0.0, np.abs(x0), 1.0)
-    Js = jac * scale
-    sv = np.linalg.svd(Js, compute_uv=False) if Js.size else np.zeros(0)
-    cond = float(sv[0] / sv[-1]) if len(sv) and sv[-1] > 0 else math.inf
-    # a singular value is resolved only above the Jacobian's own uncertainty (spectral norm of its error bound)
-    resolution = float(np.linalg.norm(jac_error * scale, 2)) if jac_error.size else 0.0
-    identifiable = bool(len(sv) == n and sv[-1] > max(NOISE_FACTOR * resolution, SINGULAR * sv[0]))
     dof = m - n
     s2 = float(r @ r) / dof if dof > 0 else math.nan
     std = [None] * n
-    corr = None
+    corr, cond, sv, resolution, identifiable = None, math.inf, np.zeros(0), 0.0, False
+    # judged on relative sensitivities (columns times the parameters' scale of the fit), so units do not matter
+    scale = np.where(x0 != 0.0, np.abs(x0), 1.0)
+    if jac is not None:
+        Js = jac * scale
+        sv = np.linalg.svd(Js, compute_uv=False) if Js.size else np.zeros(0)
+        cond = float(sv[0] / sv[-1]) if len(sv) and sv[-1] > 0 else math.inf
+        # a singular value is resolved only above the Jacobian's own uncertainty (spectral norm of its error bound)
+        resolution = float(np.linalg.norm(jac_error * scale, 2)) if jac_error.size else 0.0
+        identifiable = bool(len(sv) == n and sv[-1] > max(NOISE_FACTOR * resolution, SINGULAR * sv[0]))
     if identifiable and dof > 0:
         # the scatter of each test and column apart (their units, spans and noise differ): per block of residuals
         # its mean square (times m/(m − n) for the fitted parameters), in the sandwich A⁻¹ Jᵀ V J A⁻¹, A = JᵀJ
@@ -626,45 +909,82 @@ def _report(head, res, jac, jac_error, r, r0, problem, names, x0, lo, hi, cls, f
     units = {p.name: p.unit for p in cls.parameters}
     fitted = {}
     for i, nme in enumerate(names):
-        v = float(res.x[i])
-        fitted[nme] = {"value": v, "initial": float(x0[i]), "unit": units[nme], "std_error": std[i],
+        v = float(x[i])
+        fitted[nme] = {"value": v, "initial": float(x0[i]), "given": float(given[i]), "unit": units[nme],
+                       "std_error": std[i],
                        "rel_std_error": (std[i] / abs(v)) if std[i] is not None and v != 0 else None,
                        "bounds": [_finite_or_none(lo[i]), _finite_or_none(hi[i])],
-                       "at_bound": _near(v, lo[i]) or _near(v, hi[i])}
+                       "at_bound": _on_bound(v, lo[i], hi[i]) is not None, "bound": _on_bound(v, lo[i], hi[i])}
+    edges = _edges(problem, x)
     tests, per_column = _quality(problem, r)
     rms_scaled = _rms_scaled(problem, r)
-    notes = _notes(problem, names, identifiable, sv, resolution, corr, rms_scaled, fitted, fitted_frames)
+    notes = _notes(problem, names, jac is not None, identifiable, sv, resolution, corr, rms_scaled, fitted,
+                   fitted_frames, edges, search)
     local, glob = search["local"], search["global"]
-    success = bool(local["success"]) and (glob is None or glob["success"])
+    success = verdict is None and bool(local["success"]) and (glob is None or glob["success"])
     return {
         **head,
         "values": {k: f["value"] for k, f in fitted.items()},
         "fitted": fitted,
         "fixed": {k: v for k, v in problem.all_params.items() if k not in names},
+        "edges": edges,
         "tests": tests,
         "quality": {"per_column": per_column, "rms_scaled": rms_scaled,
-                    "rms_scaled_initial": _rms_scaled(problem, r0), "cost": float(res.cost),
+                    "rms_scaled_initial": _rms_scaled(problem, r0), "cost": 0.5 * float(r @ r),
                     "residuals": int(m), "dof": int(dof)},
         "uncertainty": {"identifiable": identifiable, "condition_number": cond if math.isfinite(cond) else None,
                         "smallest_singular_value": float(sv[-1]) if len(sv) else None,
-                        "jacobian_resolution": resolution,
+                        "jacobian_resolution": resolution if jac is not None else None,
                         "residual_variance_scaled": s2 if math.isfinite(s2) else None, "correlation": corr,
                         "method": "cov = A⁻¹ JᵀVJ A⁻¹, A = JᵀJ, at the optimum, J by central differences of "
                                   "the weighted residuals, V the mean square residual of each test and column "
-                                  "(times m/(m − n)); condition number of J with columns scaled by |parameter|"},
-        "optimizer": {"success": success, "message": _outcome(local, glob), **search,
+                                  "(times m/(m − n)); condition number of J with columns scaled by |parameter|"
+                                  if jac is not None else "not computed: the simulations failed"},
+        "optimizer": {"success": success, "failed": verdict is not None,
+                      "message": verdict or _outcome(local, glob), **search,
                       "evaluations": problem.evaluations, "model_runs": problem.simulations,
                       "penalised_evaluations": problem.penalised, "failed_runs": problem.failed,
+                      "failures": list(problem.failures), "refused_runs": problem.refused,
+                      "limited_runs": problem.short,
                       "penalty": f"{PENALTY:g} · (1 + violation) per weighted residual"},
         "notes": notes,
         "warnings": sorted(problem.warnings),
     }
 
 
-def _outcome(local: dict, glob: dict | None) -> str:
+def _outcome(local: dict | None, glob: dict | None) -> str:
     if glob is not None and not glob["success"]:
         return f"the global search stopped at its budget of {glob['max_evals']} evaluations ({glob['message']})"
-    return local["message"]
+    return local["message"] if local is not None else "nothing was fitted"
+
+
+def _edges(problem, x) -> list[dict]:
+    """The admissibility conditions the fitted values meet within EDGE (e_i0 ≈ e_c0, a test's e0 ≈ e_i(p0)): there
+    the data may want a value beyond the admissible set, and the standard errors do not describe it."""
+    from .search import EDGE
+
+    return [{"condition": m.text, "margin": float(m.g), "text": _approx(m.text)}
+            for m in problem.margins(x) if math.isfinite(m.g) and 0.0 <= m.g < EDGE]
+
+
+def _approx(condition: str) -> str:
+    """'ec0 < ei0' -> 'ec0 ≈ ei0'; 'TX1: e0 <= e_i(p0)' -> 'TX1: e0 ≈ e_i(p0)'."""
+    for op in (" <= ", " >= ", " < ", " > "):
+        if op in condition:
+            return condition.replace(op, " ≈ ", 1)
+    return condition
+
+
+def _on_bound(v: float, lo: float, hi: float) -> str | None:
+    """'lower' or 'upper' where ``v`` lies within EDGE of its range's width (or of the bound's size) of a bound."""
+    from .search import EDGE
+
+    for bound, side in ((lo, "lower"), (hi, "upper")):
+        if math.isfinite(bound):
+            size = min(hi - lo, max(abs(bound), abs(v))) if math.isfinite(hi - lo) else max(abs(bound), abs(v))
+            if abs(v - bound) <= EDGE * (size or 1.0):
+                return side
+    return None
 
 
 def _quality(problem, r) -> tuple[list, dict]:
@@ -710,10 +1030,11 @@ def _rms_scaled(problem, r) -> float:
     return float(np.sqrt(float(r @ r) / sum(t.weight for t in problem.tests)))
 
 
-def _notes(problem, names, identifiable, sv, resolution, corr, rms_scaled, fitted, fitted_frames) -> list[str]:
+def _notes(problem, names, has_jacobian, identifiable, sv, resolution, corr, rms_scaled, fitted, fitted_frames,
+           edges, search) -> list[str]:
     notes = []
     n = len(names)
-    if not identifiable:
+    if has_jacobian and not identifiable:
         notes.append(f"the Jacobian is not resolved within its own accuracy (smallest relative sensitivity "
                      f"{sv[-1]:.2g} against an uncertainty of {resolution:.2g}): either the data cannot determine "
                      "every fitted parameter independently, or the residuals are not smooth here (a run that stops at "
@@ -728,17 +1049,26 @@ def _notes(problem, names, identifiable, sv, resolution, corr, rms_scaled, fitte
         if rms_scaled < 1e-6:
             notes.append("the residuals are at the level of the integration error (synthetic data?): the standard "
                          "errors reflect numerical noise, not measurement scatter")
-    if any(f["at_bound"] for f in fitted.values()):
-        notes.append("a parameter ended on a bound (" + ", ".join(k for k, f in fitted.items() if f["at_bound"]) +
-                     "): its standard error is not meaningful, and the data may want a value beyond it")
+    on = [k for k, f in fitted.items() if f["at_bound"]]
+    if on or edges:
+        what = ([f"on a bound: {', '.join(on)}"] if on else []) + \
+            ([f"at the edge of the admissible set: {'; '.join(e['text'] for e in edges)}"] if edges else [])
+        notes.append(f"{'; '.join(what)}: the standard errors do not describe such a value, and the data may want "
+                     "one beyond it")
     short = [t.name for t, f in zip(problem.tests, fitted_frames) if f is not None and len(f) and
              t.coordinate(f)[-1] < t.coordinate(t.data, t.origin())[-1] * (1.0 - 1e-9)]
     if short:
         notes.append(f"at the fitted values the simulation of {', '.join(short)} stops before the end of the "
                      "measured curve (a limit); the rest is compared with its last value")
     elif problem.short:
-        notes.append(f"{problem.short} simulated curve(s) during the search stopped before the end of the measured "
-                     "one (a limit) and were compared with their last value")
+        notes.append(f"{problem.short} simulated curve(s) during the search stopped at a physical limit before the "
+                     "end of the measured one and were compared with their last value")
+    if problem.failed:
+        notes.append(f"{problem.failed} of {problem.simulations} runs failed (not a physical limit; first: "
+                     f"{problem.failures[0]}) and were penalised")
+    if problem.refused:
+        notes.append(f"the model refused {problem.refused} run(s) at trial values (last: {problem.last_error}); they "
+                     "were penalised")
     if problem.penalised:
         notes.append(f"{problem.penalised} trial(s) outside the admissible parameter combinations were penalised, "
                      "not simulated")
@@ -748,14 +1078,28 @@ def _notes(problem, names, identifiable, sv, resolution, corr, rms_scaled, fitte
             if abs(first - float(t.values["e0"])) > 1e-3 * max(1.0, abs(first)):
                 notes.append(f"{t.name}: the given e0 = {float(t.values['e0']):g} differs from the first row of its "
                              f"e column ({first:g})")
-    if problem.warnings:
-        notes.append(f"the fitted simulations warned ({len(problem.warnings)} distinct): "
-                     f"{sorted(problem.warnings)[0]}")
+    for eff, (big, tests) in sorted(problem.dropped.items()):
+        notes.append(f"the fitted runs leave out '{eff}', which changes the stress path of {', '.join(tests)} by up "
+                     f"to {big:.2g} (relative; the audit's estimate); to fit with it: "
+                     f"{_with_effect(eff, problem)}")
+    other = sorted(w for w in problem.warnings if not any(f"'{eff}'" in w for eff in problem.dropped))
+    if other:
+        notes.append(f"the fitted simulations warned ({len(other)} distinct, all in warnings): {other[0]}")
     return notes
 
 
-def _near(v: float, bound: float) -> bool:
-    return bool(math.isfinite(bound) and abs(v - bound) <= 1e-6 * max(1.0, abs(bound)))
+def _with_effect(effect: str, problem) -> str:
+    """How to fit again with a left-out effect, spelled for where the tests came from (a campaign, the command line,
+    Python): intergranular strain is the model variant vw+igs (with its start value h0 per test)."""
+    source = problem.tests[0].source
+    if effect == "igs":
+        spec = f"{problem.base}+igs"
+        return {"toml": f'model = "{spec}" at the top of the campaign and h0 = 0.0 (or the sample\'s) in each '
+                        "[[test]]",
+                "cli": f"--model {spec} --h0 0", "api": f'model="{spec}", h0=0.0'}[source]
+    effects = f"auto,{effect}"
+    return {"toml": f'effects = "{effects}" in each [[test]]', "cli": f"--effects {effects}",
+            "api": f'effects="{effects}"'}[source]
 
 
 def _finite_or_none(x):
@@ -763,41 +1107,84 @@ def _finite_or_none(x):
     return x if math.isfinite(x) else None
 
 
+def summary_head(rep: dict) -> str:
+    """The first line of the summary: what was fitted to what, the search's stages and cost, whether it converged,
+    whether the fit is known to be more than local, and the parameters on a bound or at the edge of the admissible
+    set."""
+    opt = rep["optimizer"]
+    glob, local, starts = opt["global"], opt["local"], opt.get("starts")
+    explore = starts.get("exploration") if starts else None
+    stages = [f"global search {glob['evaluations']}"] if glob else []
+    stages += [f"exploration {explore['evaluations']}"] if explore else []
+    if local:
+        fits = local.get("fits", 1)
+        stages.append(f"least squares {local['evaluations']}" + (f" in {fits} fits" if fits > 1 else ""))
+    searched = sum(stage.get("evaluations", 0) for stage in (glob, explore, local) if stage)
+    stages.append(f"start and report {opt['evaluations'] - searched}")
+    verdict = "FAILED" if opt.get("failed") else ("converged" if opt["success"] else "NOT converged")
+    head = (f"{rep['model']} fitted to {count_tests(t['kind'] for t in rep['tests'])}: {opt['evaluations']} "
+            f"evaluations ({', '.join(stages)}), {opt['model_runs']} model runs in {rep['seconds']:.1f} s, "
+            f"{verdict} ({opt['message']})")
+    if starts and local:
+        fits, reached = len(starts["fits"]), starts["reached_best"]
+        if glob:
+            head += "; least squares from the global search's best point"
+        elif fits == 1:
+            head += f"; a local fit from the start values only: to search wider, {starts['wider']}"
+        elif reached == 1:
+            head += (f"; only 1 of {fits} local fits reached this cost, so it may be a local minimum: to search "
+                     f"wider, {starts['wider']}")
+        else:
+            head += f"; best of {fits} local fits, {reached} reached it"
+    on = [f"{k} ({f['bound']}, {f['value']:.6g})" for k, f in rep["fitted"].items() if f["at_bound"]]
+    if on:
+        head += f"; on a bound: {', '.join(on)}"
+    if rep.get("edges"):
+        head += f"; at the edge of the admissible set: {', '.join(e['text'] for e in rep['edges'])}"
+    return head
+
+
 # ---------------------------------------------------------------------------------------------- the Python API
 def calibrate(data, model: str, fit, test: str | None = None, columns=None, bounds=None, data_model=None,
               max_evals: int | None = None, diff_step: float = DIFF_STEP, global_search: bool = False,
-              seed: int = 0, global_evals: int | None = None, **options) -> Calibration:
+              seed: int = 0, global_evals: int | None = None, starts: int | None = None, progress: bool = False,
+              **options) -> Calibration:
     """Fit parameters ``fit`` of ``model`` to gshlab curves ``data`` (CSV paths or DataFrames with gshlab's columns;
     for a lab's own columns, units and signs use :func:`calibrate_campaign`).
 
-    ``test`` ('triaxial', 'oedometer', 'cyclic') is inferred from each curve's columns when omitted; ``options`` are
-    the test's options as in ``gshlab.triaxial(...)`` (``material=``, ``params={...}`` for the start values and fixed
-    parameters, ``p0=``, ``e0=``, ``drained=``, ``tol=``, ...) — options not given are read off each curve where it
-    says them (a start state it does not say is an error). ``columns`` (default by test) are the measured columns
-    fitted; ``bounds`` ``{name: (low, high)}`` narrow the admissible ranges; ``global_search`` runs differential
-    evolution first. Returns a :class:`Calibration` (``.values``, ``.report`` — the JSON —, ``.figure()``,
-    ``.frame()``).
+    ``test`` ('triaxial', 'oedometer', 'cyclic') is inferred from each curve's columns when omitted (the curves of
+    one call are of one test); ``options`` are the test's options as in ``gshlab.triaxial(...)`` (``material=``,
+    ``params={...}`` for the start values and fixed parameters, ``p0=``, ``e0=``, ``drained=``, ``tol=``, ...) —
+    options not given are read off each curve where it says them (a start state it does not say is an error).
+    ``columns`` (default by test) are the measured columns fitted; ``bounds`` ``{name: (low, high)}`` narrow the
+    admissible ranges; ``starts`` (default 4) local fits at most, from the start values and an exploration;
+    ``global_search`` runs differential evolution first; ``progress`` draws a progress line on a terminal. Returns a
+    :class:`Calibration` (``.values``, ``.report`` — the JSON —, ``.figure()``, ``.frame()``).
     """
     opts = dict(options)
     material, params = opts.pop("material", None), opts.pop("params", None)
     tests = curve_tests(data, test, opts, columns, "api", data_model)
     return fit_tests(tests, model, fit, material=material, params=params, bounds=bounds,
                      global_search=global_search, seed=seed, max_evals=max_evals, global_evals=global_evals,
-                     diff_step=diff_step, command=f"gshlab.calibrate(model={model!r})", source="api")
+                     diff_step=diff_step, starts=starts, progress=progress,
+                     command=f"gshlab.calibrate(model={model!r})", source="api")
 
 
 def calibrate_campaign(campaign, global_search: bool = False, seed: int = 0, max_evals: int | None = None,
-                       global_evals: int | None = None, diff_step: float = DIFF_STEP,
-                       base_dir: str | None = None, command: str | None = None) -> Calibration:
+                       global_evals: int | None = None, diff_step: float = DIFF_STEP, starts: int | None = None,
+                       progress: bool = False, base_dir: str | None = None, command: str | None = None,
+                       options_from: str = "api") -> Calibration:
     """``gshlab calibrate --campaign``: a campaign file (TOML path, or its parsed dict with files relative to
-    ``base_dir``, default the working folder) -> :class:`Calibration`. The format is in docs/calibration.md."""
+    ``base_dir``, default the working folder) -> :class:`Calibration`. The format is in docs/calibration.md; the
+    search's options as :func:`calibrate`'s (``options_from``: "cli" where they came from the command line)."""
     from .campaign import read_campaign
 
     c = read_campaign(campaign, base_dir)
     return fit_tests(c.tests, c.model, c.fit, material=c.material, params=c.params, bounds=c.bounds,
                      global_search=global_search, seed=seed, max_evals=max_evals, global_evals=global_evals,
-                     diff_step=diff_step, command=command or f"gshlab.calibrate_campaign({c.source!r})", source="toml",
-                     campaign=c.source)
+                     diff_step=diff_step, starts=starts, progress=progress,
+                     command=command or f"gshlab.calibrate_campaign({c.source!r})", source="toml",
+                     options_from=options_from, campaign=c.source)
 
 
 __all__ = ["Calibration", "calibrate", "calibrate_campaign", "fit_tests", "infer_test", "load_curve", "read_at",
