@@ -34,6 +34,8 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
                 "source": m.source.get(mod, ""),
                 "params": {k: {"value": v, "unit": getattr(meta.get(k), "unit", ""),
                                "description": getattr(meta.get(k), "description", ""),
+                               "range": meta[k].range_text() if k in meta else None,
+                               "range_reason": getattr(meta.get(k), "why", ""),
                                "provenance": m.source.get(f"{mod}.{k}", "")}
                            for k, v in params.items()},
             }
@@ -68,7 +70,8 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
                 unit = "" if p["unit"] in ("", "-") else f" {p['unit']}"
                 desc = f"  — {p['description']}" if p["description"] else ""
                 prov = f"  [{p['provenance']}]" if p["provenance"] else ""
-                lines.append(f"      {k:>8} = {p['value']:<12g}{unit:<6}{desc}{prov}")
+                rng = f"{'in ' + p['range'] if p.get('range') else '':<19}"
+                lines.append(f"      {k:>8} = {p['value']:<12g}{unit:<6}{rng}{desc}{prov}")
         lines.append("")
     if table is not None:
         from .studies.gsh_fit import reproduction_table
@@ -78,3 +81,16 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
         lines += ["  " + row for row in reproduction_table(table).splitlines()]
         lines.append(f"  ({REPRODUCTION_NOTE})")
     return "\n".join(lines).rstrip()
+
+
+def ranges_markdown() -> str:
+    """The range of every parameter of every registered model with its reason, as the Markdown tables of
+    docs/parameters.md (a test holds the page to this)."""
+    out = []
+    for name, cls in MODELS.items():
+        out += [f"### {name}", "", "| parameter | unit | range | meaning | why the range ends there |", "|---|---|---|---|---|"]
+        for p in cls.parameters:
+            unit = p.unit if p.unit not in ("", "-") else ""
+            out.append(f"| `{p.name}` | {unit} | {p.range_text()} | {p.description} | {p.why} |")
+        out.append("")
+    return "\n".join(out).rstrip() + "\n"

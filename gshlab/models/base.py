@@ -104,7 +104,11 @@ def stress_from_state(mid, par, flags, e, q, out):
 
 @dataclass(frozen=True)
 class Param:
-    """One material parameter: its public name, unit, admissible range and meaning."""
+    """One material parameter: its public name, unit, admissible range and meaning.
+
+    The range is where the model is numerically meaningful, finite for every parameter: ``why`` says what goes
+    wrong beyond it (tests/test_promises.py runs every model at both ends of every range, and checks that every
+    published set lies inside)."""
 
     name: str
     unit: str
@@ -114,6 +118,11 @@ class Param:
     low_open: bool = True  # low itself excluded
     high_open: bool = True
     internal_scale: float = 1.0  # factor from the public unit to the kernel's unit (MPa -> kPa: 1000)
+    why: str = ""  # the reason for the range's ends
+
+    def range_text(self) -> str:
+        """'(0, 1000]' — the range in interval notation."""
+        return f"{'(' if self.low_open else '['}{_fmt(self.low)}, {_fmt(self.high)}{')' if self.high_open else ']'}"
 
     def check(self, value: float, model: str) -> float:
         try:
@@ -125,10 +134,10 @@ class Param:
         bad_low = v <= self.low if self.low_open else v < self.low
         bad_high = v >= self.high if self.high_open else v > self.high
         if bad_low or bad_high:
-            lo = ("(" if self.low_open else "[") + _fmt(self.low)
-            hi = _fmt(self.high) + (")" if self.high_open else "]")
             unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
-            raise InputError(f"parameter {self.name} = {v:g}{unit} of model {model} is outside {lo}, {hi}")
+            why = f" ({self.why})" if self.why else ""
+            raise InputError(f"parameter {self.name} = {v:g}{unit} of model {model} is outside {self.range_text()}"
+                             f"{why}")
         return v
 
 

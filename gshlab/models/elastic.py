@@ -37,19 +37,28 @@ from ..errors import InputError
 ELASTIC, RELAXATION = 0, 5  # kernel ids
 
 # the parameters of each model in the order of its packed array par, and where each one is in it
+#: the ranges (Param.why) were probed at both ends: tests/test_promises.py runs every model there
+_E_WHY = ("below, a unit strain moves the stress by less than the error control's floor of 1 kPa; above, the rows of the mixed control differ by more than double precision resolves (1e15 kPa: singular)")
+_NU_WHY = "K/G = 2(1 + ν)/(3(1 − 2ν)) within [1/150, 500]: K grows without bound at ν = 0.5, G at ν = −1"
+_PREF_WHY = "within the engine's stress range (1 GPa) and above the error control's stress floor (1 kPa)"
 ELASTIC_PARAMETERS = (
-    Param("E", "kPa", 0.0, math.inf, "Young's modulus"),
-    Param("nu", "-", -1.0, 0.5, "Poisson's ratio"),
+    Param("E", "kPa", 1e-3, 1e12, "Young's modulus", low_open=False, high_open=False, why=_E_WHY),
+    Param("nu", "-", -0.99, 0.499, "Poisson's ratio", low_open=False, high_open=False, why=_NU_WHY),
 )
 ELASTIC_PAR = offsets(ELASTIC_PARAMETERS)
 RELAXATION_PARAMETERS = (
-    Param("E", "kPa", 0.0, math.inf, "instantaneous Young's modulus"),
-    Param("nu", "-", -1.0, 0.5, "Poisson's ratio (instantaneous and long-term)"),
-    Param("E_inf", "kPa", 0.0, math.inf, "long-term Young's modulus (0: Maxwell fluid); at most E",
-          low_open=False),
-    Param("tau", "s", 0.0, math.inf, "relaxation time of the overstress"),
-    Param("n", "-", 0.0, 1.0, "pressure exponent of the long-term modulus (0: linear)", low_open=False),
-    Param("p_ref", "kPa", 0.0, math.inf, "reference pressure of the long-term modulus"),
+    Param("E", "kPa", 1e-3, 1e12, "instantaneous Young's modulus", low_open=False, high_open=False, why=_E_WHY),
+    Param("nu", "-", -0.99, 0.499, "Poisson's ratio (instantaneous and long-term)", low_open=False,
+          high_open=False, why=_NU_WHY),
+    Param("E_inf", "kPa", 0.0, 1e12, "long-term Young's modulus (0: Maxwell fluid); at most E",
+          low_open=False, high_open=False, why="at most E"),
+    Param("tau", "s", 1e-6, 1e12, "relaxation time of the overstress", low_open=False, high_open=False,
+          why="the engine's range of segment durations: a shorter relaxation no path resolves, a longer one no "
+              "path sees"),
+    Param("n", "-", 0.0, 1.0, "pressure exponent of the long-term modulus (0: linear)", low_open=False,
+          why="at n = 1 the long-term modulus grows as p and the stress exponentially"),
+    Param("p_ref", "kPa", 1e-3, 1e6, "reference pressure of the long-term modulus", low_open=False,
+          high_open=False, why=_PREF_WHY),
 )
 RELAXATION_PAR = offsets(RELAXATION_PARAMETERS)
 

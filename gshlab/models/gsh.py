@@ -71,22 +71,43 @@ from .gsh_steady import (  # noqa: F401  (re-exported: the closed forms of §G6 
 )
 
 # the parameters in the order of the packed array par, and where each one is in it (par[GSH_PAR.alpha])
+#: the ranges (Param.why) where the model is numerically meaningful, each probed at both ends (tests/test_promises.py)
+_RATE_WHY = ("above it the relaxation is stiff against the loading (λ = 1e7: 1.5e5 steps in 5 % drained triaxial "
+             "strain); published and derived values up to about 2000")
+_VISC_WHY = "a viscous stress of 1 GPa (the engine's stress range) at a strain rate of 1/s"
 GSH_PARAMETERS = (
-    Param("A0", "MPa", 0.0, math.inf, "energy coefficient A at e = 0.66 (A = A0 (2.17-e)^2/(1.3736(1+e)))",
-          internal_scale=1000.0),
-    Param("xi", "-", 0.0, math.inf, "B/A; stability cone sigma_s/P = sqrt(2/xi)"),
-    Param("alpha", "-", 0.0, 1.0, "sigma = (1-alpha) pi, du/dt = (1-alpha) D + ...", low_open=False),
-    Param("lam", "-", 0.0, math.inf, "deviatoric relaxation rate / T_g (1/tau = lam T_g)", low_open=False),
-    Param("lam1", "-", 0.0, math.inf, "volumetric relaxation rate / T_g (1/tau1 = lam1 T_g)", low_open=False),
-    Param("c", "-", 0.0, math.inf, "stationary T_g = c |D|_eps (c = sqrt(eta_g/gamma))", low_open=False),
-    Param("epsilon", "-", 0.0, math.inf, "zeta_g/eta_g: weight of tr D in |D|_eps", low_open=False),
-    Param("h", "kPa s", 0.0, math.inf, "T_g heat capacity (tg_dynamic); T_g settles within h/(2 gamma c)"),
-    Param("gamma", "kPa s", 0.0, math.inf, "T_g dissipation (tg_dynamic); eta_g = gamma c^2"),
-    Param("eta", "kPa s", 0.0, math.inf, "shear viscosity (audit only)", low_open=False),
-    Param("zeta", "kPa s", 0.0, math.inf, "bulk viscosity (audit only)", low_open=False),
-    Param("alpha1", "-", 0.0, math.inf, "[unverified] cross coefficient of ext_alpha1", low_open=False),
-    Param("e_loose", "-", 0.0, math.inf, "[unverified] void ratio of random loose packing (ext_density_B)"),
-    Param("e_close", "-", 0.0, math.inf, "[unverified] void ratio of random close packing (ext_density_B)"),
+    Param("A0", "MPa", 1e-3, 1e7, "energy coefficient A at e = 0.66 (A = A0 (2.17-e)^2/(1.3736(1+e)))",
+          internal_scale=1000.0, low_open=False, high_open=False,
+          why="from the error control's stress floor (1 kPa) to a stiffer-than-diamond 10 TPa"),
+    Param("xi", "-", 1e-3, 1e3, "B/A; stability cone sigma_s/P = sqrt(2/xi)", low_open=False, high_open=False,
+          why="the stability cone σ_s/P = √(2/ξ) between 0.045 and 45: narrower than the stress resolution, or "
+              "wider than any stress state reaches"),
+    Param("alpha", "-", 0.0, 0.9999, "sigma = (1-alpha) pi, du/dt = (1-alpha) D + ...", low_open=False,
+          high_open=False, why="(1 − α)^(5/2) scales the stiffness a material point sees: 1e-10 at the upper end"),
+    Param("lam", "-", 0.0, 1e6, "deviatoric relaxation rate / T_g (1/tau = lam T_g)", low_open=False,
+          high_open=False, why=_RATE_WHY),
+    Param("lam1", "-", 0.0, 1e6, "volumetric relaxation rate / T_g (1/tau1 = lam1 T_g)", low_open=False,
+          high_open=False, why=_RATE_WHY),
+    Param("c", "-", 0.0, 1e4, "stationary T_g = c |D|_eps (c = sqrt(eta_g/gamma))", low_open=False,
+          high_open=False, why="λc and λ1c are what a material point sees (PHYSICS §G5): c = 1 by convention"),
+    Param("epsilon", "-", 0.0, 1e4, "zeta_g/eta_g: weight of tr D in |D|_eps", low_open=False, high_open=False,
+          why="|D|_eps weighs tr D by ε: beyond 1e4 the deviatoric part no longer enters in double precision"),
+    Param("h", "kPa s", 1e-12, 1e6, "T_g heat capacity (tg_dynamic); T_g settles within h/(2 gamma c)",
+          low_open=False, high_open=False,
+          why="T_g settles within h/(2γc) of strain: below 1e-12 kPa s faster than any step resolves, above 1e6 "
+              "slower than any test"),
+    Param("gamma", "kPa s", 1e-6, 1e6, "T_g dissipation (tg_dynamic); eta_g = gamma c^2", low_open=False,
+          high_open=False, why="with h, the time T_g settles in: see h"),
+    Param("eta", "kPa s", 0.0, 1e9, "shear viscosity (audit only)", low_open=False, high_open=False,
+          why=_VISC_WHY),
+    Param("zeta", "kPa s", 0.0, 1e9, "bulk viscosity (audit only)", low_open=False, high_open=False,
+          why=_VISC_WHY),
+    Param("alpha1", "-", 0.0, 1e4, "[unverified] cross coefficient of ext_alpha1", low_open=False,
+          high_open=False, why="[unverified] effect: probed up to 1e4"),
+    Param("e_loose", "-", 0.0, 10.0, "[unverified] void ratio of random loose packing (ext_density_B)",
+          high_open=False, why="a void ratio of a granular packing (the loosest sands reach about 2)"),
+    Param("e_close", "-", 0.0, 10.0, "[unverified] void ratio of random close packing (ext_density_B)",
+          high_open=False, why="a void ratio of a granular packing"),
 )
 GSH_PAR = offsets(GSH_PARAMETERS)
 # the state variables in the order of q, and where each one starts in it

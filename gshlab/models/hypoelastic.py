@@ -17,16 +17,17 @@ from ..jit import kernel
 from ..tensor import k_spin_term
 from .base import STRESS, Kernels, Model, Param, offsets
 from .base import stress_from_state as stress  # the state is the stress
-from .elastic import fill_isotropic, moduli_columns
+from .elastic import _E_WHY, _PREF_WHY, fill_isotropic, moduli_columns
 
 HYPOELASTIC = 1  # kernel id (unique among the registered models)
 
 # the parameters in the order of the packed array par, and where each one is in it (par[HYPOELASTIC_PAR.K0])
 HYPOELASTIC_PARAMETERS = (
-    Param("K0", "kPa", 0.0, math.inf, "bulk modulus at p = p_ref"),
-    Param("G0", "kPa", 0.0, math.inf, "shear modulus at p = p_ref"),
-    Param("p_ref", "kPa", 0.0, math.inf, "reference pressure"),
-    Param("n", "-", 0.0, 1.0, "pressure exponent", low_open=False),
+    Param("K0", "kPa", 1e-3, 1e12, "bulk modulus at p = p_ref", low_open=False, high_open=False, why=_E_WHY),
+    Param("G0", "kPa", 1e-3, 1e12, "shear modulus at p = p_ref", low_open=False, high_open=False, why=_E_WHY),
+    Param("p_ref", "kPa", 1e-3, 1e6, "reference pressure", low_open=False, high_open=False, why=_PREF_WHY),
+    Param("n", "-", 0.0, 1.0, "pressure exponent", low_open=False,
+          why="at n = 1 the moduli grow as p and the stress exponentially"),
 )
 HYPOELASTIC_PAR = offsets(HYPOELASTIC_PARAMETERS)
 

@@ -66,30 +66,57 @@ KOLYMBAS, VW = 3, 4
 BASE, DENSITY, IGS, JAUMANN, LOWP = 0, 1, 2, 3, 4
 
 # the parameters of each model in the order of its packed array par, and where each one is in it
-_P_MIN = Param("p_min", "kPa", 0.0, math.inf,
-               "pressure floor: margin p_floor, below it the low-pressure substitute (PHYSICS §H4)")
+#: the ranges (Param.why) where the models are numerically meaningful, each probed at both ends (tests/test_promises.py)
+_P_MIN = Param("p_min", "kPa", 1e-3, 1e3,
+               "pressure floor: margin p_floor, below it the low-pressure substitute (PHYSICS §H4)", low_open=False,
+               high_open=False, why="T̂ = T/tr T is not evaluated below it: not below the error control's stress "
+                                    "resolution, not above a laboratory's pressures")
+_C_WHY = ("the equation is homogeneous of degree 1 in T, so the stress grows as exp(|C| ε): at |C| = 1e5 (100 times "
+          "the published constants) it reaches the engine's range of 1 GPa within 1e-4 strain")
 KOLYMBAS_PARAMETERS = (
-    Param("C1", "-", -math.inf, 0.0, "C1 (tr T) D; C1 < 0 for positive stiffness"),
-    Param("C2", "-", description="C2 tr(TD)/tr T · T"),
-    Param("C3", "-", description="C3 T²/tr T · |D|"),
-    Param("C4", "-", description="C4 T*²/tr T · |D|"),
+    Param("C1", "-", -1e5, -0.1, "C1 (tr T) D; C1 < 0 for positive stiffness", low_open=False, high_open=False,
+          why=_C_WHY + "; as C1 → 0 the stiffness (|C1| tr T) vanishes: at C1 = −1e-6 the error estimate is a third of "
+                       "the error, at −1e-9 the control is singular"),
+    Param("C2", "-", -1e5, 1e5, "C2 tr(TD)/tr T · T", low_open=False, high_open=False, why=_C_WHY),
+    Param("C3", "-", -1e5, 1e5, "C3 T²/tr T · |D|", low_open=False, high_open=False, why=_C_WHY),
+    Param("C4", "-", -1e5, 1e5, "C4 T*²/tr T · |D|", low_open=False, high_open=False, why=_C_WHY),
     _P_MIN,
 )
 KOLYMBAS_PAR = offsets(KOLYMBAS_PARAMETERS)
+_VOID = "a void ratio of a granular packing at p = 0 (the loosest sands reach about 2)"
 VW_PARAMETERS = (
-    Param("phi_c", "deg", 0.0, 90.0, "critical friction angle φ_c", internal_scale=math.pi / 180.0),
-    Param("hs", "MPa", 0.0, math.inf, "granulate hardness h_s", internal_scale=1000.0),
-    Param("n", "-", 0.0, 1.0, "exponent n of the compression law"),
-    Param("ed0", "-", 0.0, math.inf, "minimum void ratio e_d0 at p = 0"),
-    Param("ec0", "-", 0.0, math.inf, "critical void ratio e_c0 at p = 0"),
-    Param("ei0", "-", 0.0, math.inf, "maximum void ratio e_i0 at p = 0"),
-    Param("alpha", "-", 0.0, math.inf, "exponent α of f_d", low_open=False),
-    Param("beta", "-", 0.0, math.inf, "exponent β of f_e", low_open=False),
-    Param("R", "-", 0.0, math.inf, "igs: elastic range R of |h|"),
-    Param("mR", "-", 1.0, math.inf, "igs: stiffness factor m_R after a 180° reversal", low_open=False),
-    Param("mT", "-", 1.0, math.inf, "igs: stiffness factor m_T after a 90° change", low_open=False),
-    Param("beta_r", "-", 0.0, math.inf, "igs: exponent β_r of the h evolution"),
-    Param("chi", "-", 0.0, math.inf, "igs: exponent χ of the stiffness interpolation"),
+    Param("phi_c", "deg", 1.0, 89.0, "critical friction angle φ_c", internal_scale=math.pi / 180.0,
+          low_open=False, high_open=False,
+          why="a = √3 (3 − sin φ_c)/(2√2 sin φ_c) grows as 1/φ_c and L's a² T̂⊗T̂ with it (at 1e-4° the control is "
+              "singular); at 90° the critical state in compression reaches σ_r = 0"),
+    Param("hs", "MPa", 1.0, 1e7, "granulate hardness h_s", internal_scale=1000.0, low_open=False,
+          high_open=False, why="below 1 MPa e_i = e_i0 exp[−(3p/h_s)^n] underflows at pressures inside the engine's "
+                               "range, and f_b with 1/e_i; 1e7 MPa (10 TPa) is a thousand times the published "
+                               "values"),
+    Param("n", "-", 0.01, 1.0, "exponent n of the compression law", low_open=False,
+          why="f_b grows as 1/n; at n = 1 the compression law is linear in p, no longer a granulate's"),
+    Param("ed0", "-", 0.0, 10.0, "minimum void ratio e_d0 at p = 0", high_open=False, why=_VOID),
+    Param("ec0", "-", 0.0, 10.0, "critical void ratio e_c0 at p = 0", high_open=False, why=_VOID),
+    Param("ei0", "-", 0.0, 10.0, "maximum void ratio e_i0 at p = 0", high_open=False, why=_VOID),
+    Param("alpha", "-", 0.0, 10.0, "exponent α of f_d", low_open=False, high_open=False,
+          why="f_b's bracket 3 + a² − √3 a ((e_i0 − e_d0)/(e_c0 − e_d0))^α stays positive only for small α (about 2 "
+              "for the published sets); published values 0.1 to 0.3"),
+    Param("beta", "-", 0.0, 10.0, "exponent β of f_e", low_open=False, high_open=False,
+          why="the stiffness varies as (e_c/e)^β: at β = 50 a drained triaxial test exhausts the step budget in "
+              "2 % strain"),
+    Param("R", "-", 1e-6, 0.01, "igs: elastic range R of |h|", low_open=False, high_open=False,
+          why="the step size follows the strain scale R: at 1e-7 a drained triaxial test to 5 % takes 1e5 steps, at "
+              "1e-9 it exhausts the step budget; above 1 % the intergranular strain is no longer small"),
+    Param("mR", "-", 1.0, 20.0, "igs: stiffness factor m_R after a 180° reversal", low_open=False,
+          high_open=False, why="at m_R = 100 the step size underflows after a reversal"),
+    Param("mT", "-", 1.0, 20.0, "igs: stiffness factor m_T after a 90° change", low_open=False,
+          high_open=False, why="at most m_R"),
+    Param("beta_r", "-", 0.01, 100.0, "igs: exponent β_r of the h evolution", low_open=False, high_open=False,
+          why="ρ_h^β_r → 1 as β_r → 0, a switch at h = 0 no step resolves (β_r = 1e-6 exhausts the step budget)"),
+    Param("chi", "-", 0.0, 1000.0, "igs: exponent χ of the stiffness interpolation", high_open=False,
+          why="ρ_h^χ switches the stiffness where 1 − ρ_h ≈ 1/χ, which multiplies the integration error of ρ_h by "
+              "χ: at χ = 1e6 the error estimate is a third of the error, at 1e8 it misses a 20 % error (published "
+              "values 1 to 10)"),
     _P_MIN,
 )
 VW_PAR = offsets(VW_PARAMETERS)
