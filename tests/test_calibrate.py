@@ -152,8 +152,8 @@ def test_a_start_on_a_bound_is_moved_inside_and_the_fit_still_moves():
     cal = gshlab.calibrate(data, model="gsh", fit="alpha")
     assert cal.initial["alpha"] == pytest.approx(1e-3, rel=1e-3)
     assert cal.values["alpha"] == pytest.approx(0.2, rel=1e-6)
-    assert any(n.startswith("the start value alpha = 0 lay on (or within 0.1 % of) a bound of [0, 1]") and
-               n.endswith("the search started at 0.001") for n in cal.report["notes"]), cal.report["notes"]
+    assert any(n.startswith("the start value alpha = 0 lay on (or within 0.1 % of) a bound of [0, 0.9999]") and
+               n.endswith(f"the search started at {cal.initial['alpha']:.6g}") for n in cal.report["notes"]), cal.report["notes"]
 
 
 def test_gsh_transport_coefficients_fitted_to_a_vw_curve_through_the_cli(cli, tmp_path):

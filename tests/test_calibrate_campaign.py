@@ -339,3 +339,93 @@ def test_the_worked_example_fits_all_eight_parameters(cli, tmp_path):
         for col, q in t["columns"].items():
             assert q["rms_data"] < {"q": 2.0, "eps_v": 0.03, "e": 5e-4, "eps_a": 0.03}[col], (t["name"], col)
     assert "hs–ei0" in " ".join(rep["notes"])  # the correlation the docs discuss
+
+
+# ---------------------------------------------------------------------------------------------- lab spreadsheets
+def _european(src, dst):
+    """A lab file as a European spreadsheet exports it: ';' between cells, decimal commas."""
+    pd.read_csv(src).to_csv(dst, sep=";", decimal=",", index=False)
+
+
+def test_a_semicolon_file_with_decimal_commas_is_read_as_such(lab, tmp_path):
+    """#26 item 5: such a file gave "column 'Axial strain (%)' … is not in …; it has: Axial strain (%);Deviator
+    stress (kPa);…" — the whole header was one column."""
+    from gshlab.tests_lab.tables import read_table, table_spec
+
+    folder = lab.parent
+    _european(folder / "td1.csv", tmp_path / "td1.csv")
+    assert ";" in (tmp_path / "td1.csv").read_text().splitlines()[0] and "0," in (tmp_path / "td1.csv").read_text()
+    desc = {"file": "td1.csv", "columns": {"eps_a": HEADERS["eps_a"], "q": HEADERS["q"], "eps_v": HEADERS["eps_v"]},
+            "units": {"eps_a": "%", "eps_v": "%", "q": "MPa"}, "signs": {"eps_v": -1}}
+    from gshlab.studies.measured import MEASURED
+
+    eu = read_table(table_spec(desc, MEASURED, "t", str(tmp_path)), MEASURED)
+    ref = read_table(table_spec(desc, MEASURED, "t", str(folder)), MEASURED)
+    pd.testing.assert_frame_equal(eu, ref)
+    assert eu.attrs["dialect"] == {"separator": ";", "decimal": ","}
+    # through a campaign: the report says how the file was read
+    text = lab.read_text().replace('file = "td1.csv"', f'file = "{tmp_path / "td1.csv"}"')
+    (tmp_path / "c.toml").write_text(text)
+    cal = calibrate_campaign(str(tmp_path / "c.toml"), base_dir=str(folder), max_evals=1, starts=1)
+    assert cal.report["tests"][0]["read"]["dialect"] == {"separator": ";", "decimal": ","}
+    # a column that is not there: the message names the dialect it read the header with
+    bad = dict(desc, columns={**desc["columns"], "eps_a": "Axial strain"})
+    with pytest.raises(InputError, match=r"column 'Axial strain' \(for eps_a\) is not in .* \(read as ';'-separated "
+                                         r"with decimal commas\); it has: Axial strain \(%\), "):
+        read_table(table_spec(bad, MEASURED, "t", str(tmp_path)), MEASURED)
+
+
+def test_blank_tail_rows_of_a_gshlab_csv_are_dropped_and_counted(cli, tmp_path):
+    """#26 item 5: blank rows at the end of a --data file gave "holds non-finite values"; the campaign form dropped
+    them silently. Both drop them now and say how many."""
+    data = tmp_path / "d.csv"
+    df = gshlab.triaxial(model="vw", axial_strain=0.05, points=10)
+    df.to_csv(data, index=False)
+    with open(data, "a") as fh:
+        fh.write("," * (len(df.columns) - 1) + "\n" + "\n" + "," * (len(df.columns) - 1) + "\n")
+    code, out, err = cli("calibrate", "--model", "vw", "--data", data, "--fit", "hs", "--param", "hs=4000",
+                         "--starts", "1", "--json", tmp_path / "f.json")
+    assert code == 0, err
+    rep = json.loads((tmp_path / "f.json").read_text())
+    assert rep["tests"][0]["rows"] == len(df) and rep["tests"][0]["read"]["blank_rows_dropped"] == 3
+    assert any(n == f"{data}: 3 blank rows dropped from its end" for n in rep["notes"]), rep["notes"]
+    assert rep["values"]["hs"] == pytest.approx(5800.0, rel=1e-4)
+    # a cell that says nan is not a blank: it is refused, naming the place
+    text = data.read_text().splitlines()
+    text[3] = ",".join(["nan"] * len(df.columns))
+    data.write_text("\n".join(text) + "\n")
+    code, out, err = cli("calibrate", "--model", "vw", "--data", data, "--fit", "hs")
+    assert code == 2 and one_error_line(err) and "row 3" in err and "'nan' is not a number" in err, err
+
+
+def test_the_campaign_form_says_how_many_blank_rows_it_dropped(lab, tmp_path):
+    folder = lab.parent
+    text = (folder / "td2.csv").read_text()
+    (tmp_path / "td2.csv").write_text(text + ",,,\n,,,\n,,,\n")
+    (tmp_path / "c.toml").write_text(lab.read_text().replace('file = "td2.csv"',
+                                                             f'file = "{tmp_path / "td2.csv"}"'))
+    cal = calibrate_campaign(str(tmp_path / "c.toml"), base_dir=str(folder), max_evals=1, starts=1)
+    td2 = next(t for t in cal.report["tests"] if t["name"] == "TD2")
+    assert td2["read"]["blank_rows_dropped"] == 3
+    assert any("TD2: 3 blank rows dropped from the end of" in n for n in cal.report["notes"]), cal.report["notes"]
+
+
+def test_the_fit_figure_draws_a_files_strains_in_its_own_measure(fitted):
+    """#26 item 5: a file's 20 % engineering strain was drawn at 22.3 % (gshlab's logarithmic strain) under the label
+    "axial strain"; the figure now draws engineering strains where the file has them, and says which."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    fig = fitted.figure()
+    ax = next(a for a in fig.axes if a.get_title().startswith("triaxial: deviator"))
+    assert "engineering" in ax.get_xlabel(), ax.get_xlabel()
+    measured = [ln for ln in ax.get_lines() if ln.get_linestyle() == "None"]
+    top = max(float(np.max(ln.get_xdata())) for ln in measured)
+    raw = max(pd.read_csv(t.table.path)[HEADERS["eps_a"]].max() for t in fitted.tests if t.kind.name == "triaxial")
+    assert top == pytest.approx(raw, rel=1e-6)  # the file's own 13.9 %, not gshlab's logarithmic 15 %
+    ev = next(a for a in fig.axes if a.get_title().startswith("triaxial: volumetric"))
+    assert "engineering" in ev.get_ylabel()
+    # gshlab's own CSVs are logarithmic: said so
+    data = gshlab.triaxial(model="vw", axial_strain=0.05, points=10)
+    own = gshlab.calibrate(data, model="vw", fit="hs", params={"hs": 4000.0}, starts=1).figure()
+    assert all("logarithmic" in a.get_xlabel() for a in own.axes if "ε_a" in a.get_xlabel())

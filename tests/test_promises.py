@@ -245,6 +245,189 @@ def test_calibration_keywords_are_checked(here, kw):
         gshlab.calibrate(data, model="vw", fit="hs", **kw)
 
 
+# ------------------------------------------------------------------------------------------------ #27: calibration
+def _lab_campaign(folder: Path, extra: str = "", bounds: str = "") -> Path:
+    """A drained triaxial test made with hs = 3000 MPa, written in a lab's columns, and a campaign fitting hs."""
+    df = gshlab.triaxial(model="vw", params={"hs": 3000.0}, p0=100.0, e0=0.68, axial_strain=0.1, points=20)
+    pd.DataFrame({"ea": 100.0 * df["eps_a"], "q": df["q"], "ev": 100.0 * df["eps_v"]}).to_csv(folder / "tx.csv",
+                                                                                           index=False)
+    (folder / "c.toml").write_text(
+        'model = "vw"\nmaterial = "karlsruhe"\nfit = ["hs"]\n' + (f"[bounds]\n{bounds}\n" if bounds else "") +
+        '[[test]]\nname = "TX"\nkind = "triaxial"\nfile = "tx.csv"\ndrained = true\np0 = 100.0\ne0 = 0.68\n'
+        'columns = { eps_a = "ea", q = "q", eps_v = "ev" }\nunits = { eps_a = "%", eps_v = "%" }\n'
+        'strain_measure = "logarithmic"\n' + extra)
+    return folder / "c.toml"
+
+
+def test_a_calibration_on_failed_runs_is_a_failure_not_a_fit(cli, here):
+    """#27 item 1: every simulation of a test stops on its step budget (max_steps = 1): it was fitted,
+    "converged", exit 0, hs = 469800 ± 3.2e6 MPa, failed_runs: 0. Now: exit 1, partial outputs, the failures
+    counted and named."""
+    path = _lab_campaign(here, "max_steps = 1\n")
+    code, out, err = cli("calibrate", "--campaign", path, "--json", "fit.json", "--csv", "fit.csv")
+    assert code == 1, (out, err)
+    assert "the fit failed: the simulation failed at the start values" in err and "max_steps" in err, err
+    assert not Path("fit.json").exists() and not Path("fit.csv").exists()
+    rep = json.loads(Path("fit.partial.json").read_text())
+    opt = rep["optimizer"]
+    assert opt["success"] is False and opt["failed"] is True and opt["failed_runs"] >= 1
+    assert opt["failures"][0].startswith("TX: max_steps")
+    assert rep["values"]["hs"] == 5800.0  # nothing was fitted: the start value, not a number from failed runs
+    assert "FAILED" in out.splitlines()[0] and "converged" not in out.splitlines()[0]
+    assert any(n.startswith("2 of 2 runs failed (not a physical limit") for n in rep["notes"]), rep["notes"]
+    assert not any("(a limit)" in n or "stopped at a physical limit" in n for n in rep["notes"]), rep["notes"]
+    # the same through --data
+    df = gshlab.triaxial(model="vw", params={"hs": 3000.0}, p0=100.0, e0=0.68, axial_strain=0.1, points=20)
+    df.to_csv("own.csv", index=False)
+    code, out, err = cli("calibrate", "triaxial", "--model", "vw", "--data", "own.csv", "--fit", "hs",
+                         "--max-steps", "1")
+    assert code == 1 and "the fit failed" in err, err
+
+
+def test_failed_runs_during_the_search_are_counted_and_fatal_above_their_share(here):
+    """A step budget of 27 carries the start (hs = 5800 MPa: 25 steps) and the data's hs = 3000, not a stiffer
+    granulate: the exploration of a box up to 2e4 MPa meets a few failures (counted, noted, penalised; the fit
+    stands), one up to 1e6 MPa meets more than FAILED_SHARE of its runs failing (not converged, exit 1)."""
+    from gshlab.studies.calibrate import FAILED_SHARE, calibrate_campaign
+
+    few = calibrate_campaign(str(_lab_campaign(here, "max_steps = 27\n", "hs = [1000.0, 20000.0]")))
+    opt = few.report["optimizer"]
+    assert 0 < opt["failed_runs"] <= FAILED_SHARE * opt["model_runs"] and few.converged
+    assert few.values["hs"] == pytest.approx(3000.0, rel=1e-6)
+    assert any(n.startswith(f"{opt['failed_runs']} of {opt['model_runs']} runs failed") for n in few.report["notes"])
+    many = calibrate_campaign(str(_lab_campaign(here, "max_steps = 27\n", "hs = [1000.0, 1e6]")))
+    opt = many.report["optimizer"]
+    assert opt["failed_runs"] > FAILED_SHARE * opt["model_runs"] and not many.converged and opt["failed"]
+    assert "of the search's" in opt["message"] and "runs failed" in opt["message"]
+
+
+def test_curves_of_different_tests_are_refused_in_one_data_fit(cli, here):
+    """#27 item 2: a triaxial and an oedometer curve were fitted as "2 triaxial tests" (hs = 4554 for 5800, R² = −1.7
+    for the oedometer, exit 0)."""
+    gshlab.triaxial(model="vw", axial_strain=0.05, points=10).to_csv("vw.csv", index=False)
+    gshlab.oedometer(model="vw", sigma_max=500.0, points=10).to_csv("oed.csv", index=False)
+    for args in (("--data", "vw.csv", "--data", "oed.csv"), ("--data", "oed.csv", "--data", "vw.csv")):
+        code, out, err = cli("calibrate", "--model", "vw", *args, "--fit", "hs", "--json", "f.json")
+        assert refused(code, err) and "--campaign" in err and "oed.csv" in err, err
+    code, out, err = cli("calibrate", "triaxial", "--model", "vw", "--data", "oed.csv", "--fit", "hs")
+    assert refused(code, err) and "oedometer" in err, err
+    assert files(here) == ["oed.csv", "vw.csv"]
+    with pytest.raises(InputError, match=r"different tests \(vw.csv: triaxial, oed.csv: oedometer\).*campaign"):
+        gshlab.calibrate(["vw.csv", "oed.csv"], model="vw", fit="hs", test="triaxial")
+
+
+def test_a_bound_beyond_the_range_keeps_the_start_and_says_what_it_did(here):
+    """#27 item 3: [bounds] hs = [-1.0, 1e300] started at 1e297 and "converged" there (R² = −2.4), with a note that
+    the start had moved 0.1 % inside."""
+    from gshlab.studies.calibrate import calibrate_campaign
+
+    cal = calibrate_campaign(str(_lab_campaign(here, bounds="hs = [-1.0, 1e300]")))
+    rep = cal.report
+    assert cal.initial["hs"] == 5800.0 and rep["fitted"]["hs"]["given"] == 5800.0
+    assert cal.converged and cal.values["hs"] == pytest.approx(3000.0, rel=1e-3)
+    assert not any("start value" in n for n in rep["notes"]), rep["notes"]
+    assert any(n.startswith("bounds of hs reached beyond the admissible range") for n in rep["notes"])
+    assert rep["fitted"]["hs"]["bounds"] == [1.0, 1e7]  # hs's range (docs/parameters.md)
+    # a start outside narrower bounds is moved inside, and the note says from where to where
+    cal = calibrate_campaign(str(_lab_campaign(here, bounds="hs = [1000.0, 2500.0]")))
+    assert cal.initial["hs"] == pytest.approx(2500.0 - 1.5, rel=1e-9)
+    assert any(n.startswith("the start value hs = 5800 MPa lay outside its bounds [1000, 2500]: the search started "
+                            "at 2498.5") for n in cal.report["notes"]), cal.report["notes"]
+    assert cal.values["hs"] == pytest.approx(2500.0, rel=1e-6) and cal.report["fitted"]["hs"]["at_bound"]
+
+
+# ------------------------------------------------------------------------------------------------ #27: parameter ranges
+def _ends():
+    """(model spec, effects, parameter, value, other parameters) at both ends of every parameter's range."""
+    from gshlab.models.registry import MODELS
+
+    spec = {"R": "vw+igs", "mR": "vw+igs", "mT": "vw+igs", "beta_r": "vw+igs", "chi": "vw+igs"}
+    effects = {"h": "auto,tg_dynamic", "gamma": "auto,tg_dynamic", "alpha1": "auto,ext_alpha1",
+               "e_loose": "auto,ext_density_B", "e_close": "auto,ext_density_B"}
+    # what else an end needs to be runnable at all (parameters, and test options in "_")
+    partners = {("vw", "mT", "high"): {"mR": 20.0}, ("vw", "mR", "low"): {"mT": 1.0},
+                ("relaxation", "E_inf", "high"): {"E": 1e12}, ("relaxation", "E", "low"): {"E_inf": 0.0},
+                ("vw", "hs", "low"): {"_": {"e0": 0.35}}, ("vw", "n", "low"): {"_": {"e0": 0.3}},
+                ("vw", "alpha", "high"): {"ei0": 0.85}, ("vw", "p_min", "high"): {"_": {"p0": 2000.0}},
+                ("kolymbas", "p_min", "high"): {"_": {"p0": 2000.0}},
+                ("gsh", "e_loose", "low"): {"e_close": 1e-13, "_": {"e0": 1e-12}}}
+    out = []
+    for name, cls in MODELS.items():
+        for p in cls.parameters:
+            for side, v in (("low", p.low), ("high", p.high)):
+                if (p.low_open if side == "low" else p.high_open):
+                    v = v + (1e-9 * max(abs(v), 1e-3) * (1 if side == "low" else -1))
+                model = spec.get(p.name, name) if name == "vw" else name
+                out.append(pytest.param(model, effects.get(p.name) if name == "gsh" else None, p.name, v,
+                                        partners.get((name, p.name, side), {}), id=f"{name}-{p.name}-{side}"))
+    return out
+
+
+@pytest.mark.parametrize("model,effects,name,value,others", _ends())
+def test_every_model_at_both_ends_of_every_range_computes_or_says_it_cannot(model, effects, name, value, others):
+    """#27 item 6: at every end a drained triaxial test is refused as bad input, fails loudly (exit 1), or its
+    error estimate is not below the error it made (against the same run at a 10⁴ times tighter tolerance)."""
+    from gshlab.tests_lab.triaxial import run_triaxial
+
+    others = dict(others)
+    opts = dict(model=model, params={**others, name: value}, axial_strain=0.02, points=10, **others.pop("_", {}))
+    opts["params"].pop("_", None)
+    if effects:
+        opts["effects"] = effects
+    try:
+        run = run_triaxial(tol=1e-5, max_steps=20_000, **opts).results[0]
+    except InputError:
+        return  # refused: one Error: line, exit 2
+    if run.stopped is not None and run.stopped.kind == "failure":
+        return  # loud: exit 1
+    ref = run_triaxial(tol=1e-9, **opts).results[0]
+    if ref.stopped is not None and ref.stopped.kind == "failure":
+        return  # the reference cannot be had: nothing to hold the estimate to
+    n = int(np.sum(np.isclose(run.t[:len(ref.t)], ref.t[:len(run.t)], rtol=0.0, atol=1e-9 * ref.t[-1])))
+    scale = max(float(np.max(np.abs(ref.stress[:n]))), 1.0)
+    err = float(np.max(np.abs(run.stress[:n] - ref.stress[:n]))) / scale
+    assert err <= 3.0 * run.stats.error_estimate + 1e-10, (err, run.stats.error_estimate)
+
+
+def test_a_parameter_beyond_its_range_is_refused_with_the_reason(cli, here):
+    """#27 item 6: --param chi=1e50 (vw+igs; chi's range was (0, inf)) stopped at e_above_ei with q_max = 193 MPa,
+    φ_peak = 87° and an error estimate of 3.7e-5; at --tol 1e-10 the rows differed by 20 %."""
+    code, out, err = cli("triaxial", "--model", "vw+igs", "--param", "chi=1e50", "--csv", "o.csv")
+    assert refused(code, err) and "chi = 1e+50 of model vw is outside (0, 1000]" in err and "error estimate" in err
+    assert files(here) == []
+    code, out, err = cli("triaxial", "--model", "vw+igs", "--param", "chi=1000", "--axial-strain", "0.01",
+                         "--points", "5", "--csv", "o.csv")
+    assert code == 0, err
+
+
+def test_every_parameter_has_a_finite_range_with_a_reason_and_the_published_sets_lie_inside():
+    from gshlab.materials import MATERIALS
+    from gshlab.materials_view import ranges_markdown
+    from gshlab.models.registry import MODELS
+
+    for name, cls in MODELS.items():
+        for p in cls.parameters:
+            assert math.isfinite(p.low) and math.isfinite(p.high) and p.low < p.high, (name, p.name)
+            assert p.why, (name, p.name)
+    for m in MATERIALS.values():
+        for model in m.params:
+            if model != "igs":
+                gshlab.build_model("vw+igs" if model == "vw" else model, m.name)  # raises outside a range
+    page = (Path(__file__).resolve().parents[1] / "docs" / "parameters.md").read_text()
+    assert ranges_markdown() in page, "docs/parameters.md: regenerate its tables from the declarations"
+
+
+def test_the_error_estimate_bounds_the_error_from_both_sides_to_the_end_of_chis_range():
+    """Where χ ends (1e3) the estimate still bounds the error and is not far above it, as at the published 6."""
+    from gshlab.tests_lab.triaxial import run_triaxial
+
+    for chi in (6.0, 1000.0):
+        run, ref = (run_triaxial(model="vw+igs", params={"chi": chi}, tol=tol, axial_strain=0.05, points=50).results[0]
+                    for tol in (1e-5, 1e-10))
+        err = float(np.max(np.abs(run.stress - ref.stress)) / np.max(np.abs(ref.stress)))
+        assert err <= run.stats.error_estimate <= 1e3 * err, (chi, err, run.stats.error_estimate)
+
+
 # ------------------------------------------------------------------------------------------------ 6. exit 2, nothing
 @pytest.mark.parametrize("args", [
     ("triaxial", *SMALL, "--csv", "out.csv", "--json", "nodir/o.json"),

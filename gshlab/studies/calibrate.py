@@ -77,48 +77,53 @@ STRONG_CORRELATION = 0.95
 
 # ---------------------------------------------------------------------------------------------- gshlab's own CSVs
 def load_curve(data, name: str | None = None, data_model: str | None = None):
-    """A gshlab CSV (path) or a DataFrame -> (label, DataFrame of one model's rows)."""
+    """A gshlab CSV (path, in its own dialect: :func:`gshlab.tests_lab.tables.sniff`) or a DataFrame -> (label,
+    DataFrame of one model's rows). Rows empty in every column are dropped and counted in ``attrs`` (with the
+    dialect); a cell that is not a number (``nan`` included) is bad input naming its row."""
     import pandas as pd
 
+    from ..tests_lab.tables import blank_rows, numbers, read_csv_text
+
     if isinstance(data, pd.DataFrame):
-        df, label = data, name or "curve"
+        df, label, dialect = data.reset_index(drop=True), name or "curve", None
     else:
         label = name or str(data)
-        try:
-            df = pd.read_csv(data)
-        except FileNotFoundError:
-            raise InputError(f"measured curve not found: {data}") from None
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, IsADirectoryError) as e:
-            raise InputError(f"cannot read the measured curve {data}: {' '.join(str(e).split())}") from None
+        df = read_csv_text(data, "measured curve")
+        dialect = df.attrs["dialect"]
+    labels = {"model", "material", "status", "test", "kind", "curve"}
+    columns = [c for c in df.columns if c not in labels]
+    values = {}
+    for c in columns:
+        if df[c].dtype.kind in "fiub":
+            values[c] = df[c].to_numpy(float)
+            continue
+        v, bad = numbers(df[c], dialect["decimal"] if dialect else ".")
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0])
+            raise InputError(f"{label}: column {c}, row {row + 1}: {df[c].iloc[row]!r} is not a number")
+        values[c] = v.to_numpy(float)
+    numeric = pd.DataFrame(values, index=df.index)
+    empty, blank = blank_rows(numeric)
+    df, numeric = df[~empty], numeric[~empty]
     if "model" in df:
         models = list(dict.fromkeys(df["model"].astype(str)))
         if data_model is not None:
             if data_model not in models:
                 raise InputError(f"{label}: no rows of model {data_model!r} (it has: {', '.join(models)})")
-            df = df[df["model"].astype(str) == data_model]
+            numeric = numeric[(df["model"].astype(str) == data_model).to_numpy()]
         elif len(models) > 1:
             raise InputError(f"{label} holds several models ({', '.join(models)}): choose one with --data-model")
-    df = df.reset_index(drop=True)
-    if len(df) < 2:
+    numeric = numeric.reset_index(drop=True)
+    if len(numeric) < 2:
         raise InputError(f"{label}: a measured curve needs at least two rows")
-    labels = {"model", "material", "status", "test", "kind", "curve"}
-    for c in df.columns:
-        if c not in labels and df[c].dtype.kind not in "fiub":
-            bad = next((v for v in df[c] if not _is_number(v)), None)
-            raise InputError(f"{label}: column {c} holds text ({bad!r}), not numbers")
-    numeric = [c for c in df.columns if c not in labels and df[c].dtype.kind in "fi"]
-    for c in numeric:
-        if not np.all(np.isfinite(df[c].to_numpy(float))):
-            raise InputError(f"{label}: column {c} holds non-finite values")
-    return label, df[numeric]
-
-
-def _is_number(v) -> bool:
-    try:
-        float(v)
-    except (TypeError, ValueError):
-        return False
-    return True
+    for c in columns:
+        x = numeric[c].to_numpy(float)
+        if np.isnan(x).any():
+            raise InputError(f"{label}: column {c} has no value in data row {int(np.flatnonzero(np.isnan(x))[0]) + 1}")
+        if not np.all(np.isfinite(x)):
+            raise InputError(f"{label}: column {c} holds an infinite value")
+    numeric.attrs.update(dialect=dialect, **blank)
+    return label, numeric
 
 
 #: the search's own settings, declared like every lab option (checked the same way from the CLI, Python, TOML)
@@ -164,12 +169,45 @@ def curve_tests(data, test: str | None, options: dict, columns, source: str, dat
     if columns:
         fit_columns = tuple(c.strip() for c in (columns.split(",") if isinstance(columns, str) else columns)
                             if c.strip())
-    out = []
+    out, kinds = [], []
     for k, item in enumerate(items, 1):
         label, df = load_curve(item, f"curve {k}" if isinstance(item, pd.DataFrame) else None, data_model)
-        kind = get_test(test or infer_test(df), CALIBRATABLE)
+        try:
+            seen = infer_test(df)
+        except InputError:
+            if test is None:
+                raise
+            seen = None
+        kinds.append((label, seen))
+        kind = get_test(test or seen, CALIBRATABLE)
         out.append(MeasuredTest(label, kind, df, dict(options), source, f"curve {label}", fit_columns))
+    _one_kind(kinds, test, source)
     return out
+
+
+def _one_kind(kinds: list, test: str | None, source: str) -> None:
+    """The curves of a fit of gshlab CSVs are of the test named — on the command line always one (``gshlab
+    calibrate --data`` takes it from the first curve): a triaxial and an oedometer curve were fitted there as two
+    triaxial tests, wrong numbers with exit 0. Tests of several kinds are a campaign. Only Python's
+    ``gshlab.calibrate(curves)`` without ``test`` takes each curve's kind from its own columns."""
+    if test is None and source != "cli":
+        return
+    seen = [(label, kind) for label, kind in kinds if kind is not None]
+    how = ("gshlab calibrate --campaign FILE.toml" if source == "cli" else "gshlab.calibrate_campaign(...)")
+    if len({kind for _, kind in seen}) > 1:
+        what = ", ".join(f"{label}: {kind}" for label, kind in seen)
+        raise InputError(f"the curves are of different tests ({what}): one fit of gshlab CSVs takes one kind of "
+                         f"test; fit them jointly in a campaign ({how}, docs/calibration.md)")
+    other = [(label, kind) for label, kind in seen if test is not None and kind != test]
+    if other:
+        label, kind = other[0]
+        raise InputError(f"{label} is the curve of {_a(kind)} test (its columns say so), not of {_a(test)} test; "
+                         f"fit it as {_a(kind)} test, or tests of several kinds jointly in a campaign ({how}, "
+                         "docs/calibration.md)")
+
+
+def _a(word: str) -> str:
+    return ("an " if word[:1] in "aeiou" else "a ") + word
 
 
 # ---------------------------------------------------------------------------------------------- the outcome
@@ -216,7 +254,8 @@ class Calibration:
         from .figures import calibration_figure
 
         panels = [{"name": t.name, "kind": t.kind.name, "columns": t.columns, "e0": float(t.values["e0"]),
-                   "measured": t.data, "fitted": f, "initial": i}
+                   "measured": t.data, "fitted": f, "initial": i,
+                   "strain_measure": t.table.strain_measure if t.table is not None else "logarithmic"}
                   for t, f, i in zip(self.tests, self.fitted, self.initial_frames)]
         vals = ", ".join(f"{k} = {v:.4g}" for k, v in self.values.items())
         return calibration_figure(panels, title=f"{self.model} fitted to "
@@ -312,6 +351,7 @@ class _Problem:
         #: runs that failed (kind "failure": the step budget, the step size, a singular control) and the first ones
         self.failed = 0
         self.failures: list[str] = []
+        self.failed_fitted: set = set()  # the tests whose audited (fitted) run failed
         self.last_error = ""
         self.warnings: set = set()
         self.dropped: dict = {}  # effect -> (largest estimate, tests) over the audited (fitted) runs that warned
@@ -367,6 +407,8 @@ class _Problem:
         if audit:
             self._audited(k, res)
         ok = not self._failed(k, res)
+        if audit and not ok:
+            self.failed_fitted.add(t.name)
         return (run.frame() if table else self._columns(res, self.recipes[k])), ok
 
     def _audited(self, k: int, res) -> None:
@@ -1010,8 +1052,9 @@ def _quality(problem, r) -> tuple[list, dict]:
             pooled[c][0].append(e)
             pooled[c][1].append(y)
         opts = {o: v for o, v in t.values.items() if not o.startswith("_") and o not in ("params", "model")}
+        read = {k: t.data.attrs.get(k) for k in ("dialect", "blank_rows_dropped", "blank_rows_at_end")}
         tests.append({"name": t.name, "kind": t.kind.name, "file": t.table.path if t.table is not None else None,
-                      "rows": len(t.data), "weight": t.weight, "start": t.start, "from_data": t.from_data,
+                      "rows": len(t.data), "read": read, "weight": t.weight, "start": t.start, "from_data": t.from_data,
                       "given": sorted(t.given),
                       "options": {o: list(v) if isinstance(v, tuple) else v for o, v in opts.items()},
                       "columns": cols})
@@ -1056,6 +1099,7 @@ def _notes(problem, names, has_jacobian, identifiable, sv, resolution, corr, rms
         notes.append(f"{'; '.join(what)}: the standard errors do not describe such a value, and the data may want "
                      "one beyond it")
     short = [t.name for t, f in zip(problem.tests, fitted_frames) if f is not None and len(f) and
+             t.name not in problem.failed_fitted and
              t.coordinate(f)[-1] < t.coordinate(t.data, t.origin())[-1] * (1.0 - 1e-9)]
     if short:
         notes.append(f"at the fitted values the simulation of {', '.join(short)} stops before the end of the "
@@ -1072,6 +1116,13 @@ def _notes(problem, names, has_jacobian, identifiable, sv, resolution, corr, rms
     if problem.penalised:
         notes.append(f"{problem.penalised} trial(s) outside the admissible parameter combinations were penalised, "
                      "not simulated")
+    for t in problem.tests:
+        n = t.data.attrs.get("blank_rows_dropped") or 0
+        if n:
+            where = f"the end of {t.table.path}" if t.table is not None else "its end"
+            if not t.data.attrs.get("blank_rows_at_end"):
+                where = where.replace("the end of ", "").replace("its end", "the file") + " (empty in every column)"
+            notes.append(f"{t.name}: {n} blank row{'s' if n > 1 else ''} dropped from {where}")
     for t in problem.tests:
         if "e" in t.data and t.start.get("e0", {}).get("source") != "data":
             first = float(t.data["e"].iloc[0])

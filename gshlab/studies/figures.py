@@ -313,16 +313,26 @@ def csr_n_figure(long, summary, axes: list, metadata: dict | None = None):
     return fig
 
 
-def _axis(col: str, tests: list) -> tuple[str, float]:
-    """Axis label and factor; strains in % or, for small-strain cycles, in 10⁻⁴ (by the measured values)."""
+def _axis(col: str, tests: list, measure: str = "logarithmic") -> tuple[str, float]:
+    """Axis label and factor; strains in % or, for small-strain cycles, in 10⁻⁴ (by the measured values), labelled
+    with their measure."""
     from ..plot import _strain_unit
 
     text, unit, f = LABELS.get(col, (col, "", 1.0))
     if unit == "%":
         f, unit = _strain_unit(np.concatenate([t["measured"][col].to_numpy(float) for t in tests
                                                if col in t["measured"]] or [np.zeros(1)]))
-        return f"{text} {unit}", f
+        return f"{text}, {measure} {unit}", f
     return (f"{text} [{unit}]" if unit else text), f
+
+
+def _in_measure(col: str, measure: str):
+    """gshlab's (logarithmic) values of ``col`` in ``measure``: an engineering normal strain is 1 − exp(−ε)."""
+    from ..tests_lab.tables import NORMAL_STRAINS
+
+    if measure == "engineering" and col in NORMAL_STRAINS:
+        return lambda v: -np.expm1(-np.asarray(v, float))
+    return lambda v: np.asarray(v, float)
 
 
 #: the x axis of each test kind's panels
@@ -355,7 +365,9 @@ def calibration_figure(tests: list, title: str = ""):
     the legend.
 
     ``tests``: dicts with ``name``, ``kind``, ``columns`` (fitted), ``e0``, ``measured``, ``fitted`` and ``initial``
-    (DataFrames in gshlab's names and units, or None).
+    (DataFrames in gshlab's names and units, or None), ``strain_measure`` (the file's: a panel whose tests all come
+    from files of engineering strains draws its strains so, as the files have them; otherwise logarithmic, as
+    gshlab computes them — the axis says which).
     """
     plt = _plt()
     from matplotlib.lines import Line2D
@@ -376,24 +388,26 @@ def calibration_figure(tests: list, title: str = ""):
     color = {t["name"]: colors(i % 10) for i, t in enumerate(tests)}
     for a, ((kind, ycol), mine) in zip(axes.flat, panels.items()):
         xcol = CALIBRATION_X[kind]
-        xl, fx = _axis(xcol, mine)
-        yl, fy = _axis(ycol, mine)
+        measure = "engineering" if all(t.get("strain_measure") == "engineering" for t in mine) else "logarithmic"
+        gx, gy = _in_measure(xcol, measure), _in_measure(ycol, measure)
+        xl, fx = _axis(xcol, mine, measure)
+        yl, fy = _axis(ycol, mine, measure)
         for t in mine:
             c = color[t["name"]]
             y = _measured(t, ycol)
             if y is not None:
-                a.plot(fx * t["measured"][xcol], fy * y, ls="none", marker="o", ms=3.5, mfc="none", mew=0.9,
+                a.plot(fx * gx(t["measured"][xcol]), fy * gy(y), ls="none", marker="o", ms=3.5, mfc="none", mew=0.9,
                        color=c)
             for frame, style in ((t.get("initial"), dict(ls="--", lw=0.9, alpha=0.6)),
                                  (t.get("fitted"), dict(ls="-", lw=1.5))):
                 if frame is not None and ycol in frame:
-                    a.plot(fx * frame[xcol], fy * frame[ycol], color=c, **style)
+                    a.plot(fx * gx(frame[xcol]), fy * gy(frame[ycol]), color=c, **style)
         if kind == "oedometer":
             _log_axis(a)
             x = np.concatenate([t["measured"][xcol].to_numpy(float) for t in mine])
             if x.max() > 4.0 * x.min():  # more than a factor 4: 1-2-5 ticks
                 a.xaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
-        a.set(xlabel=xl, ylabel=yl, title=f"{kind}: {yl.split(' [')[0]}")
+        a.set(xlabel=xl, ylabel=yl, title=f"{kind}: {yl.split(' [')[0].split(',')[0]}")
         a.grid(True, alpha=0.3)
     for a in list(axes.flat)[len(panels):]:
         a.set_axis_off()

@@ -50,7 +50,8 @@ def misfit(material: str, params: dict | None = None, reference=None) -> float:
     reference = vw_reference(material) if reference is None else reference
     # calibrate's misfit at its start values, the search cut to one step; lam is fitted because it lies on no bound
     # (calibrate moves a start value on a bound inside, as alpha = 0 would be)
-    cal = calibrate(reference, model="gsh", fit=["lam"], material=material, params=dict(params or {}), max_evals=1)
+    cal = calibrate(reference, model="gsh", fit=["lam"], material=material, params=dict(params or {}), max_evals=1,
+                    starts=1)
     return float(cal.report["quality"]["rms_scaled_initial"])
 
 
@@ -66,7 +67,8 @@ def fit_to_vw(material: str, starts=STARTS) -> dict:
     for alpha, lam, ratio in starts:
         try:
             cal = calibrate(reference, model="gsh", fit=list(FIT), material=material, bounds=BOUNDS,
-                            params={"alpha": alpha, "lam": lam, "lam1": ratio * lam}, max_evals=MAX_EVALS)
+                            params={"alpha": alpha, "lam": lam, "lam1": ratio * lam}, max_evals=MAX_EVALS,
+                            starts=1)  # its own starts: least squares from each
         except InputError:  # a start these parameters cannot run from
             continue
         simulations += cal.report["optimizer"]["model_runs"]

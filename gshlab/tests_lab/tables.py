@@ -18,8 +18,9 @@ a file and optional keys:
 gshlab's value = sign × unit factor × the file's value (then, for an engineering normal strain, the conversion).
 Every problem is bad input naming where it was described and the column: a missing file, a mapped column that is
 not in the file (with the columns it has), a unit that does not fit the quantity, a sign other than ±1, a cell that
-is not a number. Rows that are empty in every mapped column (the blank tail of a spreadsheet export) are dropped; a
-row empty in only some of them is an error.
+is not a number (``nan`` included). Rows that are empty in every mapped column (the blank tail of a spreadsheet
+export) are dropped and counted; a row empty in only some of them is an error. The file's dialect is detected
+(:func:`sniff`): comma-separated, or ``;``- or tab-separated with decimal commas, as spreadsheets export it.
 """
 from __future__ import annotations
 
@@ -121,14 +122,48 @@ def _name_table(value, key: str, allowed: tuple, where: str) -> dict:
     return dict(value)
 
 
-def read_table(spec: TableSpec, allowed):
-    """The table in gshlab's names, units and signs (a DataFrame, float columns, rows renumbered from 0)."""
-    import numpy as np
+#: how much of a file the dialect is judged on
+SNIFF_BYTES = 65536
+
+
+def sniff(path: str) -> tuple[str, str]:
+    """(separator, decimal mark) of a CSV as spreadsheets export it: ',' and '.', or ';' (or a tab) with decimal
+    commas — what a spreadsheet writes where the comma is the decimal mark. The separator is the one of ';', tab
+    and ',' the header line holds most of (a header with none is one column: ','); the decimal mark is ',' where
+    the separator is not a comma and a data cell reads digits, comma, digits."""
+    import re
+
+    with open(path, "rb") as fh:
+        head = fh.read(SNIFF_BYTES).decode("utf-8-sig")
+    lines = [ln for ln in head.splitlines() if ln.strip()]
+    if not lines:
+        return ",", "."
+    counts = {sep: lines[0].count(sep) for sep in (";", "\t", ",")}
+    sep = max(counts, key=lambda k: (counts[k], k == ","))
+    if counts[sep] == 0:
+        sep = ","
+    decimal = "."
+    if sep != ",":
+        cell = re.compile(r"^\s*[-+]?\d+,\d+(?:[eE][-+]?\d+)?\s*$")
+        if any(cell.match(c) for ln in lines[1:200] for c in ln.split(sep)):
+            decimal = ","
+    return sep, decimal
+
+
+def dialect_text(sep: str, decimal: str) -> str:
+    name = {",": "comma", ";": "';'", "\t": "tab"}[sep]
+    return f"{name}-separated" + (" with decimal commas" if decimal == "," else "")
+
+
+def read_csv_text(path: str, where: str):
+    """A CSV as text cells (empty cells NaN, nothing else guessed: a cell 'nan' stays text), in its own dialect
+    (:func:`sniff`); the frame's ``attrs["dialect"]`` says which. Bad input names ``where``."""
     import pandas as pd
 
-    where, path = spec.where, spec.path
     try:
-        raw = pd.read_csv(path, skipinitialspace=True)
+        sep, decimal = sniff(path)
+        raw = pd.read_csv(path, sep=sep, dtype=str, keep_default_na=False, na_values=[""], skipinitialspace=True,
+                          skip_blank_lines=False, encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError(f"{where}: file not found: {path}") from None
     except IsADirectoryError:
@@ -137,8 +172,45 @@ def read_table(spec: TableSpec, allowed):
         raise InputError(f"{where}: cannot read {path}: permission denied") from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
         raise InputError(f"{where}: cannot read {path} as CSV: {' '.join(str(e).split())}") from None
-    header = [str(c) for c in raw.columns]
-    raw.columns = header
+    raw.columns = [str(c) for c in raw.columns]
+    raw.attrs["dialect"] = {"separator": sep, "decimal": decimal}
+    return raw
+
+
+def numbers(text, decimal: str = "."):
+    """A column of text cells as floats (NaN where empty) and the mask of cells that are text but not a number."""
+    import pandas as pd
+
+    cells = text.astype("string").str.strip()
+    if decimal == ",":
+        cells = cells.str.replace(",", ".", regex=False)
+    blank = cells.isna() | (cells == "")
+    values = pd.to_numeric(cells.where(~blank), errors="coerce")
+    words = cells.str.lower().isin(["nan", "+nan", "-nan"])  # to_numeric takes these for a number: not here
+    return values.where(~words), (values.isna() | words) & ~blank
+
+
+def blank_rows(frame) -> tuple:
+    """The mask of the rows empty in every column of ``frame``, and ``{"blank_rows_dropped": count,
+    "blank_rows_at_end": whether they all follow the last row with data}`` (a spreadsheet's blank tail)."""
+    import numpy as np
+
+    empty = frame.isna().to_numpy().all(axis=1)
+    full = np.flatnonzero(~empty)
+    at_end = bool(not empty.any() or (len(full) and np.all(np.flatnonzero(empty) > full[-1])))
+    return empty, {"blank_rows_dropped": int(empty.sum()), "blank_rows_at_end": at_end}
+
+
+def read_table(spec: TableSpec, allowed):
+    """The table in gshlab's names, units and signs (a DataFrame, float columns, rows renumbered from 0); its
+    ``attrs``: ``dialect`` (separator and decimal mark, :func:`sniff`) and ``blank_rows_dropped``."""
+    import numpy as np
+    import pandas as pd
+
+    where, path = spec.where, spec.path
+    raw = read_csv_text(path, where)
+    dialect = raw.attrs["dialect"]
+    header = list(raw.columns)
     columns = spec.columns
     if columns is None:
         columns = {c: c for c in header if c in allowed}
@@ -154,23 +226,23 @@ def read_table(spec: TableSpec, allowed):
     missing = [(k, c) for k, c in columns.items() if c not in header]
     if missing:
         k, c = missing[0]
-        raise InputError(f"{where}: column {c!r} (for {k}) is not in {path}; it has: {', '.join(header)}")
+        raise InputError(f"{where}: column {c!r} (for {k}) is not in {path} (read as "
+                         f"{dialect_text(dialect['separator'], dialect['decimal'])}); it has: {', '.join(header)}")
     data = {}
     for name, col in columns.items():
-        text = raw[col]
-        values = pd.to_numeric(text, errors="coerce")
-        bad = values.isna() & text.notna() & (text.astype(str).str.strip() != "")
+        values, bad = numbers(raw[col], dialect["decimal"])
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
-            raise InputError(f"{where}: {path}, column {col!r}, row {row + 1}: {text.iloc[row]!r} is not a number")
+            raise InputError(f"{where}: {path}, column {col!r}, row {row + 1}: {raw[col].iloc[row]!r} is not a "
+                             "number")
         data[name] = values.to_numpy(float)
     frame = pd.DataFrame(data)
     gaps = frame.isna().to_numpy()
-    empty = gaps.all(axis=1)
-    partial = gaps & ~empty[:, None]
+    partial = gaps & ~gaps.all(axis=1)[:, None]
     if partial.any():
         r, c = np.argwhere(partial)[0]
         raise InputError(f"{where}: {path}, column {columns[frame.columns[c]]!r} has no value in data row {r + 1}")
+    empty, blank = blank_rows(frame)
     frame = frame[~empty].reset_index(drop=True)
     if not np.all(np.isfinite(frame.to_numpy(float))):
         raise InputError(f"{where}: {path} holds an infinite value")
@@ -183,4 +255,5 @@ def read_table(spec: TableSpec, allowed):
                 raise InputError(f"{where}: {path}, column {columns[name]!r}: an engineering strain of 100 % or "
                                  "more (compression) is not a strain of a sample")
             frame[name] = -np.log1p(-frame[name]) + 0.0
+    frame.attrs.update(dialect=dialect, **blank)
     return frame
