@@ -36,14 +36,16 @@ def logger_rows(x, n: int) -> np.ndarray:
     return np.unique(np.searchsorted(x, targets).clip(0, len(x) - 1))
 
 
-def main(out: Path = HERE, seed: int = 2024) -> None:
+def main(out: Path = HERE, seed: int = 2024, truth: dict = TRUTH, triaxials=TRIAXIALS, oedometers=OEDOMETERS) -> None:
+    """Write the lab files of ``triaxials`` and ``oedometers`` made with ``truth`` into ``out`` (by default the worked
+    example's; benchmarks/calibration_bench.py writes another campaign the same way)."""
     rng = np.random.default_rng(seed)
 
     def noise(scale, n):
         return np.concatenate([[0.0], rng.normal(0.0, scale, n - 1)])
 
-    for name, p0, e0 in TRIAXIALS:
-        df = gshlab.triaxial(model="vw", material="karlsruhe", params=TRUTH, p0=p0, e0=e0, axial_strain=0.15,
+    for name, p0, e0 in triaxials:
+        df = gshlab.triaxial(model="vw", material="karlsruhe", params=truth, p0=p0, e0=e0, axial_strain=0.15,
                              points=600)
         df = df.iloc[logger_rows(df["eps_a"].to_numpy(), 36)].reset_index(drop=True)
         n = len(df)
@@ -52,8 +54,8 @@ def main(out: Path = HERE, seed: int = 2024) -> None:
             "Deviator stress q [kPa]": (df["q"] + noise(1.5, n)).round(1),
             "Volumetric strain [%] (dilation +)": (-100.0 * engineering(df["eps_v"] + noise(2e-4, n))).round(4) + 0.0,
         }).to_csv(out / name, index=False)
-    for name, sigma0, e0, unload in OEDOMETERS:
-        df = gshlab.oedometer(model="vw", material="karlsruhe", params=TRUTH, sigma0=sigma0, e0=e0,
+    for name, sigma0, e0, unload in oedometers:
+        df = gshlab.oedometer(model="vw", material="karlsruhe", params=truth, sigma0=sigma0, e0=e0,
                               sigma_max=3000.0, unload_to=unload, points=200)
         load = logger_rows(df["sig_a"].to_numpy()[:201], 18)
         unloading = [] if unload is None else np.linspace(200, len(df) - 1, 7)[1:].round()
