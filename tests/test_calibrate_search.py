@@ -248,9 +248,11 @@ def test_progress_is_drawn_on_a_terminal_only():
     for stream in (tty, pipe):
         bar = Progress(True, stream, delay=0.0)
         bar.set_stage("exploring 64 points")
-        bar.tick(12, 0.5)
+        bar.tick(12, 0.5, force=True)
+        bar.set_stage("least squares")
         bar.close()
     assert "calibrate: exploring 64 points: 0 evaluations" in tty.getvalue() and tty.getvalue().endswith("\r\x1b[K")
+    assert "calibrate: least squares: 12 evaluations, best cost 0.5" in tty.getvalue()  # the count carries on
     assert pipe.getvalue() == ""
     quiet = _Terminal()
     bar = Progress(False, quiet, delay=0.0)

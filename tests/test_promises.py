@@ -238,7 +238,8 @@ def test_a_nan_finite_difference_step_is_bad_input(cli, here):
     assert refused(code, err)
 
 
-@pytest.mark.parametrize("kw", [{"max_evals": 0}, {"diff_step": 0.0}, {"diff_step": float("nan")}])
+@pytest.mark.parametrize("kw", [{"max_evals": 0}, {"diff_step": 0.0}, {"diff_step": float("nan")}, {"starts": 0},
+                                {"starts": "4"}, {"starts": True}, {"progress": "yes"}, {"global_search": "yes"}])
 def test_calibration_keywords_are_checked(here, kw):
     data = _measured(here)
     with pytest.raises(InputError):
@@ -326,7 +327,8 @@ def test_a_bound_beyond_the_range_keeps_the_start_and_says_what_it_did(here):
     assert cal.initial["hs"] == 5800.0 and rep["fitted"]["hs"]["given"] == 5800.0
     assert cal.converged and cal.values["hs"] == pytest.approx(3000.0, rel=1e-3)
     assert not any("start value" in n for n in rep["notes"]), rep["notes"]
-    assert any(n.startswith("bounds of hs reached beyond the admissible range") for n in rep["notes"])
+    assert "the bounds of hs [-1, 1e+300] reach beyond its range [1, 1e+07] MPa (docs/parameters.md): the search " \
+           "stayed inside the range" in rep["notes"], rep["notes"]
     assert rep["fitted"]["hs"]["bounds"] == [1.0, 1e7]  # hs's range (docs/parameters.md)
     # a start outside narrower bounds is moved inside, and the note says from where to where
     cal = calibrate_campaign(str(_lab_campaign(here, bounds="hs = [1000.0, 2500.0]")))

@@ -138,6 +138,7 @@ SEARCH_OPTIONS = {o.name: o for o in (
            "an exploration, until two reach the same cost (1: least squares from the start values only)", low=1,
            high=1000),
     Option("global_search", "bool", False, "differential evolution inside the bounds first"),
+    Option("progress", "bool", False, "a progress line on a terminal's stderr"),
 )}
 
 
@@ -604,7 +605,9 @@ def _bounds(model_cls, names, user: dict, source: str) -> tuple[np.ndarray, np.n
         if n in user:
             ua, ub = user[n]
             if (ua is not None and ua < a) or (ub is not None and ub > b):
-                clipped.append(n)
+                unit = f" {p.unit}" if p.unit not in ("", "-") else ""
+                given = f"[{'' if ua is None else f'{ua:g}'}, {'' if ub is None else f'{ub:g}'}]"
+                clipped.append(f"{n} {given} reach beyond its range {p.range_text()}{unit}")
             a = a if ua is None else max(a, ua)
             b = b if ub is None else min(b, ub)
         if not a < b:
@@ -659,11 +662,13 @@ def fit_tests(tests: list[MeasuredTest], model, fit, *, material=None, params=No
     clock = time.perf_counter()
     options_from = options_from or ("api" if source == "toml" else source)
     settings = {"max_evals": max_evals, "global_evals": global_evals, "diff_step": diff_step, "seed": seed,
-                "starts": STARTS if starts is None else starts, "global_search": global_search}
+                "starts": STARTS if starts is None else starts, "global_search": global_search,
+                "progress": progress}
     for name, value in settings.items():
         settings[name] = SEARCH_OPTIONS[name].check(value, options_from)
-    max_evals, global_evals, diff_step, seed, starts, global_search = (
-        settings[k] for k in ("max_evals", "global_evals", "diff_step", "seed", "starts", "global_search"))
+    max_evals, global_evals, diff_step, seed, starts, global_search, progress = (
+        settings[k] for k in ("max_evals", "global_evals", "diff_step", "seed", "starts", "global_search",
+                              "progress"))
     specs = parse_models(model)
     if len(specs) != 1:
         raise InputError(f"calibrate fits one model: give exactly one {spelled('model', source)}")
@@ -760,8 +765,8 @@ def fit_tests(tests: list[MeasuredTest], model, fit, *, material=None, params=No
                      search, verdict)
     report["notes"][:0] = moved
     if clipped:
-        report["notes"].append(f"bounds of {', '.join(clipped)} reached beyond the admissible range and were "
-                               "clipped to it")
+        report["notes"].append(f"the bounds of {'; '.join(clipped)} (docs/parameters.md): the search stayed inside "
+                               "the range")
     report["seconds"] = time.perf_counter() - clock
     values = {n: float(v) for n, v in zip(names, x_fit)}
     return Calibration(model, names, values, {n: float(v) for n, v in zip(names, x0)}, report, tests,

@@ -221,14 +221,16 @@ class Progress:
         self.delay = delay
         self.stage = ""
         self.best = math.inf
+        self.evaluations = 0
         self._drawn = 0.0
         self._shown = False
 
     def set_stage(self, text: str) -> None:
         self.stage = text
-        self.tick(0, force=True)
+        self.tick(self.evaluations, force=True)
 
     def tick(self, evaluations: int, cost: float | None = None, force: bool = False) -> None:
+        self.evaluations = evaluations
         if cost is not None and cost < self.best:
             self.best = cost
         if not self.enabled:
