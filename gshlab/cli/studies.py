@@ -148,8 +148,8 @@ def _search_params() -> list:
                "of the bounds (or of the start values ÷× 2), until two reach the same cost; 1: least squares from "
                "the start values only"),
         o(["--global", "global_"], is_flag=True, default=False,
-          help="first a global search: differential evolution inside the bounds (every fitted parameter needs "
-               "finite ones), then least squares from its best point"),
+          help="a global search instead of the exploration: differential evolution inside the bounds (every "
+               "fitted parameter needs both, --bounds or [bounds]), then least squares from its best point"),
         o(["--global-evals"], type=click.IntRange(1, 10_000_000), default=None,
           help="budget of evaluations of the global search (default 2000 per fitted parameter)"),
         o(["--seed"], type=click.IntRange(0, 2**32 - 1), default=0, show_default=True,

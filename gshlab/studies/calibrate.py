@@ -317,7 +317,7 @@ def _cubic(xs, ys, q) -> np.ndarray:
 class _Recipe:
     """How to run one test at other parameters without its lab function: what its lab run built at one trial (the
     model's class, effects, label and material; the path and start, which do not depend on the parameters) and the
-    run's settings; the lab run is the reference (tests/test_calibrate.py compares the two)."""
+    run's settings; the lab run is the reference (tests/test_calibrate_search.py compares the two)."""
 
     cls: type
     effects: list
@@ -823,11 +823,14 @@ def _search(problem, coords, names, x0, lo, hi, bounded, all_params, chains, glo
         candidates = []
         if starts > 1:
             box_lo, box_hi = exploration_box(names, x0, lo, hi, bounded)
+            source = {n: "bounds" if n in bounded and math.isfinite(a) and math.isfinite(b) else
+                      "start value ÷× 2 within the bounds" for n, a, b in zip(names, lo, hi)}
             try:
                 box = Coordinates(names, box_lo, box_hi, chains, all_params)
             except InputError:  # the neighbourhood misses the order (a start near its edge): the bounds' box
                 box_lo, box_hi = lo, hi
                 box = Coordinates(names, lo, hi, chains, all_params)
+                source = dict.fromkeys(names, "bounds (the start values' neighbourhood misses the order)")
             X = sample(box, samples, seed)
             bar.set_stage(f"exploring {len(X)} points")
             before = problem.evaluations
@@ -838,9 +841,7 @@ def _search(problem, coords, names, x0, lo, hi, bounded, all_params, chains, glo
             explore = {"method": "scrambled Sobol sample of the exploration box (log-uniform where it spans more "
                                  "than a factor 10), evaluated as one batch",
                        "box": {n: [float(a), float(b)] for n, a, b in zip(names, box_lo, box_hi)},
-                       "box_source": {n: ("bounds" if n in bounded and math.isfinite(a) and math.isfinite(b) else
-                                          "start value ÷× 2 within the bounds")
-                                      for n, a, b in zip(names, lo, hi)},
+                       "box_source": source,
                        "points": len(X), "admissible": len(usable), "evaluations": problem.evaluations - before,
                        "seed": seed, "best_cost": float(costs[usable[0]]) if usable else None}
         fits = [fit(x0, "the start values")]
