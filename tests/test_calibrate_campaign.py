@@ -274,7 +274,8 @@ def _variant(lab, tmp_path, old, new):
     ("p0 = 50.0\n", "", "campaign test 'TD1': the start state is incomplete: the start stress"),
     ("e0 = 0.62\n", "", "campaign test 'TD1': the start state is incomplete: the start void ratio"),
     ("K0 = 0.5\n", "", "campaign test 'OE2': the start state is incomplete: the start radial stress"),
-    ('"Deviator stress (MPa)" }', '"q_MPa" }', r"column 'q_MPa' \(for q\) is not in .*td1.csv; it has: Axial strain"),
+    ('"Deviator stress (MPa)" }', '"q_MPa" }', r"column 'q_MPa' \(for q\) is not in .*td1.csv \(read as comma-separated\); it has: "
+                                    "Axial strain"),
     ("drained = true\np0 = 50.0", "drianed = true\np0 = 50.0", "campaign test 'TD1': unknown key 'drianed'"),
     ("drained = true\np0 = 50.0", 'drained = "yes"\np0 = 50.0', "campaign test 'TD1': drained must be true or false"),
     ("p0 = 50.0", "p0 = -5.0", "campaign test 'TD1': p0 = -5 kPa is outside its range"),

@@ -279,3 +279,20 @@ def test_the_advice_to_fit_with_intergranular_strain_is_runnable(wall, tmp_path)
     assert cal.model == "vw+igs" and cal.report["tests"][0]["start"]["h0"]["value"] == 0.0
     with pytest.raises(InputError, match="unknown key 'igs'"):  # what the note said before
         read_campaign(dict(doc, igs=True), str(folder))
+
+
+def test_the_summary_says_when_only_one_fit_reached_the_best_cost():
+    """A search whose local fits disagree says the fit may be local and how to search wider (spelled for the
+    command line or Python)."""
+    from gshlab.studies.calibrate import _wider
+
+    fits = [{"cost": c} for c in (1.0, 2.0, 3.0, 4.0)]
+    rep = {"model": "vw", "tests": [{"kind": "triaxial"}], "seconds": 1.0, "fitted": {}, "edges": [],
+           "optimizer": {"global": None, "success": True, "message": "ok", "evaluations": 10, "model_runs": 10,
+                         "local": {"evaluations": 8, "fits": 4},
+                         "starts": {"fits": fits, "reached_best": 1, "exploration": {"evaluations": 1},
+                                    "wider": _wider(4, False, "cli")}}}
+    head = summary_head(rep)
+    assert ("only 1 of 4 local fits reached this cost, so it may be a local minimum: to search wider, --starts 8 "
+            "or --global (with --bounds for every parameter)") in head, head
+    assert _wider(4, False, "api") == "starts=8 or global_search=True (with bounds for every parameter)"
