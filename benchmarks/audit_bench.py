@@ -20,8 +20,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
+
+# timed: the compiled kernels (a cold cache compiles before the clock starts; GSHLAB_JIT=0 times the interpreted ones)
+os.environ.setdefault("GSHLAB_JIT", "1")
 
 from gshlab.studies.audit_check import effect_rows, median_seconds, path_change, quiet_run, within_bounds
 

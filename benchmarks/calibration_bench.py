@@ -26,6 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
+# timed: the compiled kernels (a cold cache compiles before the clock starts; GSHLAB_JIT=0 times the interpreted ones)
+os.environ.setdefault("GSHLAB_JIT", "1")
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "examples" / "calibration"
 LOOSE = {"phi_c": 33.0, "hs": 2000.0, "n": 0.35, "ed0": 0.55, "ec0": 0.95, "ei0": 1.15, "alpha": 0.2, "beta": 1.0}

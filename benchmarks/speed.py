@@ -20,6 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
+# timed: the compiled kernels (a cold cache compiles before the clock starts; GSHLAB_JIT=0 times the interpreted ones)
+os.environ.setdefault("GSHLAB_JIT", "1")
+
 import numpy as np
 
 HERE = Path(__file__).resolve().parent

@@ -20,6 +20,9 @@ import platform
 import sys
 import time
 
+# timed: the compiled kernels (a cold cache compiles before the clock starts; GSHLAB_JIT=0 times the interpreted ones)
+os.environ.setdefault("GSHLAB_JIT", "1")
+
 
 def table_hash(df) -> str:
     import numpy as np

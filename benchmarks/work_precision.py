@@ -10,9 +10,13 @@ timings after a warm-up. Takes several minutes on this machine.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
+
+# timed: the compiled kernels (a cold cache compiles before the clock starts; GSHLAB_JIT=0 times the interpreted ones)
+os.environ.setdefault("GSHLAB_JIT", "1")
 
 HERE = Path(__file__).resolve().parent
 

@@ -4,6 +4,10 @@ import sys
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The suite runs the compiled kernels (a cold cache compiles once, in the foreground): the default "auto" would start
+# a background compiler and switch mid-suite; tests/test_jit_paths.py checks "auto" itself. GSHLAB_JIT=0 (the
+# interpreted kernels) is kept where given.
+os.environ.setdefault("GSHLAB_JIT", "1")
 
 
 def run_cli(*args, input=None):

@@ -681,6 +681,105 @@ def test_a_damaged_kernel_cache_is_rebuilt_with_one_warning(tmp_path):
     assert damaged.stdout.splitlines() == expected.stdout.splitlines() == csv
 
 
+#: the 8 bytes of √3 as a float64 in machine code, and what an attack put there (issue #27 item 5)
+ROOT3, NOT_ROOT3 = np.float64(math.sqrt(3.0)).tobytes(), np.float64(1.8).tobytes()
+VW_TRIAXIAL = ("triaxial", "--model", "vw", "--material", "karlsruhe")
+
+
+def _cache_copy(tmp_path) -> tuple[Path, dict]:
+    """A copy of this process's kernel cache (its folder) and the environment of a gshlab process that runs the
+    compiled kernels from it."""
+    from gshlab import jit
+
+    if not jit.activate():
+        pytest.skip("numba not available: no compiled kernels to cache")
+    import numba
+
+    folder = tmp_path / "cache" / Path(numba.config.CACHE_DIR).name
+    shutil.copytree(numba.config.CACHE_DIR, folder)
+    return folder, dict(os.environ, GSHLAB_CACHE_DIR=str(folder.parent), GSHLAB_JIT="1")
+
+
+def _gshlab(env: dict, *args):
+    return subprocess.run([sys.executable, "-m", "gshlab", *args], capture_output=True, text=True, env=env,
+                          timeout=600)
+
+
+def _entry(folder: Path, kernel: str) -> Path:
+    """The one data file of ``kernel`` ('models/_routes.form') in a cache folder."""
+    files = sorted(folder.glob(f"{kernel}-*.nbc"))
+    assert len(files) == 1, files
+    return files[0]
+
+
+def _healed(first, damaged, again) -> None:
+    """The damaged cache gave the numbers of the sound one with one warning line; the next run has no warning."""
+    assert first.returncode == damaged.returncode == again.returncode == 0, damaged.stderr
+    warning, *rest = damaged.stderr.splitlines()
+    assert warning.startswith("gshlab: warning: a compiled-kernel cache entry") and "compiling again" in warning
+    assert rest == first.stderr.splitlines() == again.stderr.splitlines()
+    assert damaged.stdout == first.stdout == again.stdout  # the summary: φ_peak 32.14° (30.97° from the damage)
+
+
+def test_eight_changed_bytes_in_a_cached_kernel_do_not_change_the_numbers(tmp_path):
+    """issue #27 item 5: √3 → 1.8 in the routing's rate form made ``gshlab triaxial --model vw`` report φ_peak
+    30.97° instead of 32.14°, exit 0, no warning. Each entry carries a checksum: the change is caught when the entry
+    is loaded, the entry removed and compiled again, one warning line."""
+    folder, env = _cache_copy(tmp_path)
+    first = _gshlab(env, *VW_TRIAXIAL)  # (compiles what the copy lacks)
+    entry = _entry(folder, "models/_routes.form")
+    data = entry.read_bytes()
+    assert ROOT3 in data
+    entry.write_bytes(data.replace(ROOT3, NOT_ROOT3, 1))
+    _healed(first, _gshlab(env, *VW_TRIAXIAL), _gshlab(env, *VW_TRIAXIAL))
+
+
+def test_a_cache_entry_swapped_for_another_kernels_is_healed(tmp_path):
+    """issue #27 item 5: the rate form's cache file replaced by the state rates' gave "internal error (TypeError:
+    state_rates expected 9 arguments, got 10)" on every run, never healing. Each entry names the kernel and
+    signature compiled into it: the swap is caught when it is loaded and compiled again."""
+    folder, env = _cache_copy(tmp_path)
+    first = _gshlab(env, *VW_TRIAXIAL)
+    shutil.copyfile(_entry(folder, "models/_routes.state_rates"), _entry(folder, "models/_routes.form"))
+    _healed(first, _gshlab(env, *VW_TRIAXIAL), _gshlab(env, *VW_TRIAXIAL))
+
+
+def _times_root3(x):
+    return x * 1.7320508075688772
+
+
+def _times_three(x):
+    return x * 3.0
+
+
+def test_every_cache_entry_is_checked_when_it_is_loaded(tmp_path, monkeypatch):
+    """The check itself, on two small kernels of one signature: a changed constant and an entry swapped for the
+    other kernel's are each caught on load (one warning), and the kernel computes what its source says."""
+    import numba
+
+    from gshlab import jit
+
+    if not jit.activate():
+        pytest.skip("numba not available")
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    right = 2.0 * 1.7320508075688772
+    assert jit.kernel(_times_root3)(2.0) == right and jit.kernel(_times_three)(2.0) == 6.0  # compiled and saved
+    (mine,), (other,) = (list(tmp_path.rglob(f"*{name}-*.nbc")) for name in ("_times_root3", "_times_three"))
+    sound = mine.read_bytes()
+    for damage in (lambda: mine.write_bytes(sound.replace(ROOT3, NOT_ROOT3)),
+                   lambda: shutil.copyfile(other, mine)):
+        damage()
+        monkeypatch.setattr(jit, "_said", set())
+        err = StringIO()
+        with jit.messages_to(err):
+            assert jit.kernel(_times_root3)(2.0) == right  # a new dispatcher: loads, checks, compiles again
+        assert err.getvalue().count("gshlab: warning: a compiled-kernel cache entry") == 1, err.getvalue()
+        err = StringIO()
+        with jit.messages_to(err):
+            assert jit.kernel(_times_root3)(2.0) == right
+        assert err.getvalue() == ""  # healed: the entry written again is sound
+
+
 # ------------------------------------------------------------------------------------------------ signals, stdout
 def _interrupt_while_writing(monkeypatch, signum):
     """Send ``signum`` to this process in the middle of writing the CSV (the real handler then runs)."""

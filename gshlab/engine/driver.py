@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import jit
 from ..errors import InputError
 from ..models.base import Model
 from .status import (STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_NAMES, STATUS_NO_CONVERGENCE, STATUS_NO_SOLUTION,
@@ -224,12 +225,7 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
             check_start_control(model, prob, y)
         out_t = seg.duration * np.arange(1, seg.points + 1) / seg.points
         steps = None if steps_per_segment is None else steps_per_segment[k]
-        tic = time.perf_counter()
-        integ.prepare(prob, y, out_t, tol, T_total, steps, D)
-        stats.compile_seconds += time.perf_counter() - tic
-        tic = time.perf_counter()
-        out = integ.integrate_segment(prob, y, out_t, tol, T_total, steps, D)
-        stats.seconds += time.perf_counter() - tic
+        out = integrate(integ, prob, y, out_t, tol, T_total, steps, D, stats)
         stats.add(out)
         n = len(out.t)
         ts.extend(t0 + out.t)
@@ -248,6 +244,39 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     return Result(model=model, path=path, start=start, integrator=integ.name, tol=float(tol),
                   t=np.array(ts), y=Y, segment=np.array(segs), cycle=np.array(cycles), stats=stats, stopped=stopped,
                   controls=stacked_controls(controls, len(path.segments)))
+
+
+def integrate(integ, prob: Problem, y, out_t, tol, T_total, steps, D, stats: RunStats):
+    """One segment on the kernels :mod:`gshlab.jit` puts in place: interpreted while that is cheaper than loading the
+    compiled ones. A segment that outgrows its interpreted step budget (an integrator that runs its steps in a
+    kernel honours ``Problem.max_steps``) is redone compiled from its start: the two kernels give the same numbers
+    bit for bit, so the outcome is what either alone gives. Books ``seconds`` (the kept integration),
+    ``compile_seconds`` (loading kernels), ``redone_seconds`` (the interpreted attempt redone) and the backend."""
+    tic = time.perf_counter()
+    budget = jit.step_budget(prob.max_steps, integ.implicit) if integ.step_budget else None
+    if not integ.step_budget:
+        jit.consider_switch()
+    integ.prepare(prob, y, out_t, tol, T_total, steps, D)
+    stats.compile_seconds += time.perf_counter() - tic
+    interpreted = not jit.active()
+    tic = time.perf_counter()
+    out = integ.integrate_segment(prob if budget is None else replace(prob, max_steps=budget), y, out_t, tol,
+                                  T_total, steps, D)
+    took = time.perf_counter() - tic
+    if interpreted:
+        jit.note_interpreted(took, out.steps + out.rejected)
+    if budget is not None and out.status == STATUS_MAX_STEPS:
+        tic = time.perf_counter()
+        interpreted = not jit.activate()
+        integ.prepare(prob, y, out_t, tol, T_total, steps, D)
+        stats.compile_seconds += time.perf_counter() - tic
+        stats.redone_seconds += took
+        tic = time.perf_counter()
+        out = integ.integrate_segment(prob, y, out_t, tol, T_total, steps, D)
+        took = time.perf_counter() - tic
+    stats.used("python" if interpreted else "numba")
+    stats.seconds += took
+    return out
 
 
 def stacked_controls(controls: list, segments: int) -> tuple:

@@ -13,9 +13,9 @@ BASE_COLUMNS = ["model", "step", "eps_a", "eps_r", "eps_v", "eps_q", "sig_a", "s
 
 @dataclass
 class RunStats:
-    """The cost of a run. ``seconds``: wall time of the integration only; ``compile_seconds``: what the first run of
-    an integrator in a process spent before it, compiling or loading its kernels and importing its libraries (0
-    afterwards)."""
+    """The cost of a run. ``seconds``: wall time of the integration only; ``compile_seconds``: what the run spent
+    before it, compiling or loading its kernels (the compiled ones the first time a process switches to them, or for
+    an integrator's first run) and importing its libraries (0 afterwards)."""
 
     steps: int = 0
     rejected: int = 0
@@ -30,6 +30,15 @@ class RunStats:
     control_iterations: int = 0
     control_residual: float = 0.0
     jacobians: int = 0  # implicit integrators: Jacobians evaluated (their rhs evaluations are in rhs_evals)
+    #: the kernels the run used, in order: "python" (interpreted), "numba" (compiled) or "python+numba" (switched
+    #: during the run; the two give the same numbers bit for bit: gshlab.jit)
+    backend: str = ""
+    #: interpreted integration of a segment that outgrew its step budget and was redone compiled (not in seconds)
+    redone_seconds: float = 0.0
+
+    def used(self, backend: str) -> None:
+        if backend not in self.backend.split("+"):
+            self.backend = f"{self.backend}+{backend}" if self.backend else backend
 
     def add(self, out) -> None:
         self.steps += out.steps
@@ -46,7 +55,7 @@ class RunStats:
                 "audit_rhs_evals": self.audit_rhs_evals,
                 "error_estimate": self.error_estimate,
                 "control_iterations_max": self.control_iterations, "control_residual_max": self.control_residual,
-                "jacobians": self.jacobians}
+                "jacobians": self.jacobians, "backend": self.backend, "redone_seconds": self.redone_seconds}
 
 
 @dataclass

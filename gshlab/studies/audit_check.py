@@ -104,9 +104,13 @@ def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "
                 repeat: int = 1):
     """The table of the module docstring (pandas.DataFrame, :data:`COLUMNS`): one row per scene, model and effect
     left out (a model that left nothing out gets one row with effect empty, for its cost). ``repeat`` > 1: the
-    seconds of the run, its audit and the run with every effect on are medians over that many runs."""
+    seconds of the run, its audit and the run with every effect on are medians over that many runs. The times are
+    of the compiled kernels (gshlab.jit.activate), as the bench's."""
     import pandas as pd
 
+    from .. import jit
+
+    jit.activate()
     from ..materials import MATERIALS
     from ..scenes import SCENE_RUNS
 

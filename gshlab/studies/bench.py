@@ -249,8 +249,13 @@ def _timed(model, path, start, integrator, tol, repeat):
 
 
 def warm_up(integrators, log=None) -> float:
-    """Load and run every kernel once (numba cache or compile; scipy imports) so no timed run pays for it."""
+    """Load and run every kernel once (numba cache or compile; scipy imports) so no timed run pays for it. The bench
+    times the compiled kernels: it switches to them first (gshlab.jit.activate; interpreted where numba is missing
+    or GSHLAB_JIT=0)."""
+    from .. import jit
     from ..engine.driver import simulate
+
+    jit.activate()
     from ..engine.path import Control, Path, Segment
 
     t0 = time.perf_counter()

@@ -68,14 +68,11 @@ def worker_environment() -> dict:
 
         from .. import jit
 
-        try:
-            import numba
-
-            numba_version = numba.__version__ if jit.backend() == "numba" else "-"
-        except ImportError:
-            numba_version = "-"
+        # the backend is the rule that chooses the kernels (gshlab.jit.mode): compiled and interpreted ones give the
+        # same numbers bit for bit, so a worker that has switched and one that has not agree
+        numba_version = (jit.installed_version("numba") or "-") if jit.mode() != "python" else "-"
         _ENV_CACHE.update({
-            "gshlab": __version__, "kernels": jit.kernel_source_hash(), "backend": jit.backend(),
+            "gshlab": __version__, "kernels": jit.kernel_source_hash(), "backend": jit.mode(),
             "numba": numba_version, "numpy": np.__version__, "python": platform.python_version(),
             "machine": platform.machine(),
             "host": socket.gethostname(), "pid": os.getpid(),

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, jit
 from ..engine.driver import initial_vector, simulate
 from ..engine.path import Path, Start
 from ..errors import InputError
@@ -422,7 +422,10 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
             res.extra.update(extra(res))
         check_void_ratio(res, getattr(model, "material", None))
         if _AUDIT.get():
+            interpreted = not jit.consider_switch()  # the audit's kernels: compiled where the run has found it pays
             audit(res, scene, auto=auto, values=values)
+            if interpreted:
+                jit.note_interpreted(res.stats.audit_seconds)
         run.results.append(res)
     return run
 

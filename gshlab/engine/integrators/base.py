@@ -70,6 +70,9 @@ class Integrator:
     adaptive: bool
     implicit: bool = False
     error_per_step: bool = False  # control tol per step instead of per unit step (see the module docstring)
+    #: its steps run in a kernel that stops at ``problem.max_steps``: a segment can be tried interpreted within a
+    #: step budget and redone compiled (gshlab.engine.driver.integrate)
+    step_budget: bool = False
     description: str = ""
 
     def integrate_segment(self, problem, y0: np.ndarray, out_t: np.ndarray, tol: float, total_duration: float,
@@ -91,6 +94,8 @@ class Integrator:
 class RungeKutta(Integrator):
     """A Runge-Kutta pair given by its Butcher tableau with an embedded estimate, run by the compiled segment loop.
     First-same-as-last is detected from the tableau; subclasses check its shape."""
+
+    step_budget = True
 
     def __init__(self, name, order, est_order, adaptive, c, A, b, b_hat, description="", error_per_step=False,
                  dense=None, dense_order=None):
