@@ -49,18 +49,20 @@ def atomic_write(path, mode: str = "w"):
 
 
 def check_finite(df) -> None:
+    """Refuse a table (DataFrame or :class:`gshlab.table.Table`) with a non-finite number."""
     import numpy as np
 
-    num = df.select_dtypes(include="number")
-    bad = ~np.isfinite(num.to_numpy(dtype=float))
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise RuntimeError(f"internal error: non-finite value in column {num.columns[c]!r}, row {r} "
-                           "(refusing to write it)")
+    for name in df.columns:
+        col = np.asarray(df[name])
+        if col.dtype.kind in "fc" and not np.isfinite(col).all():
+            r = int(np.argmin(np.isfinite(col)))
+            raise RuntimeError(f"internal error: non-finite value in column {name!r}, row {r} "
+                               "(refusing to write it)")
 
 
 def write_csv(df, path) -> None:
-    """CSV readable by ``pandas.read_csv(path)`` with no options; ``-`` writes to stdout."""
+    """CSV readable by ``pandas.read_csv(path)`` with no options; ``-`` writes to stdout. ``df``: a DataFrame, or a
+    :class:`gshlab.table.Table` (the same bytes, without pandas)."""
     check_finite(df)
     if str(path) == "-":
         df.to_csv(sys.stdout, index=False, float_format="%.10g", lineterminator="\n")

@@ -7,7 +7,7 @@ result; every run reports the one it used (``backend`` in the JSON, ``--verbose`
 
 * unset or ``auto`` (the default): a process starts on the interpreted kernels — numba is not even imported — and
   switches to the compiled ones (loaded from the disk cache) once its interpreted work has cost about what loading
-  them costs (:data:`SWITCH_SECONDS`, the rule of the ski rental: never more than twice the better choice). A
+  them costs (:data:`SWITCH_SECONDS`, the rule of the ski rental: at most about twice what the better choice costs). A
   segment of a path that outgrows its interpreted step budget is redone compiled from its start, which gives the
   same numbers. A short command (the README's) therefore never loads numba, a long one runs compiled after a
   fraction of a second. A cache that is not complete yet is filled by one detached, niced background process
@@ -35,9 +35,11 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import hashlib
 import os
 import sys
+import threading
 import time
 import types
 import weakref
@@ -67,9 +69,9 @@ ENTRY_FORMAT = b"gshlab-kernel-1\n"
 #: a cold compile of the kernels one lab test needs (vw triaxial, 2-core machine): what the notice announces
 COMPILE_SECONDS = 75
 #: interpreted kernel time after which a process switches to the compiled kernels of a complete cache: about what
-#: switching costs (numba's import and loading a run's kernels from the cache, 0.5-0.7 s on this project's machine;
-#: benchmarks/first_run.py)
-SWITCH_SECONDS = 0.6
+#: switching costs — numba's import (0.3 s of CPU on this project's machine) and its first use with the kernels of
+#: a GSH and a vw triaxial loaded from the cache (0.6-0.7 s)
+SWITCH_SECONDS = 1.0
 #: what one interpreted step costs before a process has measured its own (explicit, implicit methods)
 PRIOR_STEP_SECONDS = (0.003, 0.025)
 #: the file the background compiler writes when the cache holds every kernel the lab tests use
@@ -98,9 +100,10 @@ def kernel_source_hash(root: Path | None = None) -> str:
     return h.hexdigest()[:16]
 
 
+@functools.lru_cache(maxsize=None)
 def installed_version(name: str) -> str | None:
     """The installed version of distribution ``name`` without importing it (its ``.dist-info`` folder beside the
-    package; importlib.metadata where there is none), None when it is not installed."""
+    package; importlib.metadata where there is none), None when it is not installed. Read once per process."""
     import importlib.util
 
     try:
@@ -263,6 +266,7 @@ _CACHE_CLASS = None  # the _Cache class below, once active
 #: (stand-in, build) of each kernel made before the switch: the interpreted stand-in every module holds, and what
 #: makes its compiled form
 _PENDING: list = []
+_SWITCHING = threading.Lock()  # one thread switches
 
 
 def _stand_in(fn):
@@ -325,11 +329,18 @@ def activate() -> bool:
     put it wherever gshlab's modules hold the interpreted one (module globals, class attributes that are tuples of
     kernels). Code already running keeps what it holds; the next call finds the compiled kernel. False (and nothing
     changes) where numba cannot be imported or GSHLAB_JIT=0."""
-    global _ACTIVE, _CODEGEN, _CACHE_CLASS, MODE, ENABLED
     if _ACTIVE:
         return True
     if MODE == "python":
         return False
+    with _SWITCHING:
+        return _activate()
+
+
+def _activate() -> bool:
+    global _ACTIVE, _CODEGEN, _CACHE_CLASS, MODE, ENABLED
+    if _ACTIVE:
+        return True
     try:
         _CACHE_CLASS = _setup_numba()
         from . import _codegen
@@ -429,8 +440,12 @@ def consider_switch() -> bool:
     """At a point where the kernels may change (between segments, before an audit): switch to the compiled ones if
     this process runs ``auto``, has spent :data:`SWITCH_SECONDS` interpreted and the cache is complete; start the
     background compiler where it is not. Whether compiled kernels run now."""
+    global MODE, ENABLED
     if _ACTIVE or MODE != "auto":
         return _ACTIVE
+    if installed_version("numba") is None:  # nothing to switch to, nothing to compile: as GSHLAB_JIT=0
+        MODE, ENABLED = "python", False
+        return False
     if not cache_complete():
         start_background()
         return False

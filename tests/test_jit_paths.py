@@ -74,7 +74,7 @@ CASES = textwrap.dedent("""
 
     cases = {
         "short": lambda: gshlab.triaxial(model="vw", material="karlsruhe", points=20),
-        "cycles": lambda: gshlab.cyclic(model="vw+igs", material="karlsruhe", cycles=6, points_per_cycle=8),
+        "cycles": lambda: gshlab.cyclic(model="vw+igs", material="karlsruhe", cycles=8, points_per_cycle=8),
         "stiff": lambda: gshlab.triaxial(model="gsh", material="karlsruhe", effects="all", points=20),
     }
     out, backends = {}, {}
@@ -125,8 +125,10 @@ def test_auto_compiles_where_it_pays_and_changes_no_number(tmp_path):
         assert np.array_equal(auto[name], compiled[name]), name
     # a short run: interpreted, numba never imported (nothing of it loaded)
     assert how["short"]["runs"] == [["python", 0.0]] and not how["short"]["numba_imported"]
-    # many short segments: interpreted until that cost what loading the compiled kernels costs, then compiled
-    assert how["cycles"]["runs"] == [["python+numba", 0.0]], how
+    # many short segments: interpreted until that cost what loading the compiled kernels costs, then compiled (the
+    # segment at the switch may be one redone)
+    (backend, _), = how["cycles"]["runs"]
+    assert backend == "python+numba" and how["cycles"]["numba_imported"], how
     # one long segment (8020 steps): tried interpreted within its budget, redone compiled from its start
     (backend, redone), = how_alone["stiff"]["runs"]
     assert backend == "numba" and redone > 0.0, how_alone

@@ -700,7 +700,7 @@ def _cache_copy(tmp_path) -> tuple[Path, dict]:
     return folder, dict(os.environ, GSHLAB_CACHE_DIR=str(folder.parent), GSHLAB_JIT="1")
 
 
-def _gshlab(env: dict, *args):
+def _compiled_run(env: dict, *args):
     return subprocess.run([sys.executable, "-m", "gshlab", *args], capture_output=True, text=True, env=env,
                           timeout=600)
 
@@ -726,12 +726,12 @@ def test_eight_changed_bytes_in_a_cached_kernel_do_not_change_the_numbers(tmp_pa
     30.97° instead of 32.14°, exit 0, no warning. Each entry carries a checksum: the change is caught when the entry
     is loaded, the entry removed and compiled again, one warning line."""
     folder, env = _cache_copy(tmp_path)
-    first = _gshlab(env, *VW_TRIAXIAL)  # (compiles what the copy lacks)
+    first = _compiled_run(env, *VW_TRIAXIAL)  # (compiles what the copy lacks)
     entry = _entry(folder, "models/_routes.form")
     data = entry.read_bytes()
     assert ROOT3 in data
     entry.write_bytes(data.replace(ROOT3, NOT_ROOT3, 1))
-    _healed(first, _gshlab(env, *VW_TRIAXIAL), _gshlab(env, *VW_TRIAXIAL))
+    _healed(first, _compiled_run(env, *VW_TRIAXIAL), _compiled_run(env, *VW_TRIAXIAL))
 
 
 def test_a_cache_entry_swapped_for_another_kernels_is_healed(tmp_path):
@@ -739,9 +739,9 @@ def test_a_cache_entry_swapped_for_another_kernels_is_healed(tmp_path):
     state_rates expected 9 arguments, got 10)" on every run, never healing. Each entry names the kernel and
     signature compiled into it: the swap is caught when it is loaded and compiled again."""
     folder, env = _cache_copy(tmp_path)
-    first = _gshlab(env, *VW_TRIAXIAL)
+    first = _compiled_run(env, *VW_TRIAXIAL)
     shutil.copyfile(_entry(folder, "models/_routes.state_rates"), _entry(folder, "models/_routes.form"))
-    _healed(first, _gshlab(env, *VW_TRIAXIAL), _gshlab(env, *VW_TRIAXIAL))
+    _healed(first, _compiled_run(env, *VW_TRIAXIAL), _compiled_run(env, *VW_TRIAXIAL))
 
 
 def _times_root3(x):
@@ -782,16 +782,18 @@ def test_every_cache_entry_is_checked_when_it_is_loaded(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------------------------------------ signals, stdout
 def _interrupt_while_writing(monkeypatch, signum):
-    """Send ``signum`` to this process in the middle of writing the CSV (the real handler then runs)."""
-    real = pd.DataFrame.to_csv
+    """Send ``signum`` to this process in the middle of writing the CSV (the real handler then runs), whether the
+    table is a DataFrame or the command line's pandas-free gshlab.table.Table."""
+    from gshlab.table import Table
 
-    def slow_to_csv(self, *a, **k):
-        real(self.head(1), *a, **k)  # part of the file is in the temporary file
-        os.kill(os.getpid(), signum)
-        time.sleep(0.5)  # the handler interrupts this
-        return real(self, *a, **k)
+    for cls in (pd.DataFrame, Table):
+        def slow_to_csv(self, *a, real=cls.to_csv, **k):
+            real(self.head(1), *a, **k)  # part of the file is in the temporary file
+            os.kill(os.getpid(), signum)
+            time.sleep(0.5)  # the handler interrupts this
+            return real(self, *a, **k)
 
-    monkeypatch.setattr(pd.DataFrame, "to_csv", slow_to_csv)
+        monkeypatch.setattr(cls, "to_csv", slow_to_csv)
 
 
 @pytest.mark.parametrize("signum, code, line", [(signal.SIGINT, 130, "Error: interrupted"),

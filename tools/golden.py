@@ -72,9 +72,10 @@ COMMANDS = [
     ("bench_quick", "gshlab bench --quick --csv bench.csv"),
 ]
 
-#: JSON keys whose values measure time, the machine or the command's spelling, not the numbers
-VOLATILE = {"seconds", "compile_seconds", "audit_seconds", "task_seconds", "runs_per_second", "environment",
-            "workers", "command", "host", "pid", "where", "jobs", "file"}
+#: JSON keys whose values measure time, the machine, the command's spelling or which kernels ran (compiled or
+#: interpreted: the same numbers), not the numbers
+VOLATILE = {"seconds", "compile_seconds", "audit_seconds", "redone_seconds", "backend", "task_seconds",
+            "runs_per_second", "environment", "workers", "command", "host", "pid", "where", "jobs", "file"}
 #: CSV columns that are timings
 VOLATILE_COLUMNS = {"seconds", "seconds_auto", "seconds_all"}
 _TIME_RE = re.compile(r"\d+(\.\d+)?\s*(ms|s)\b|\d+(\.\d+)? runs/s")

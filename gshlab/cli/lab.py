@@ -59,7 +59,9 @@ def finish(test, run, outputs, settings: dict | None = None) -> int:
     from ..tests_lab.options import run_outputs
 
     settings = settings or {}
-    df, tables, meta = run_outputs(test, run)
+    # a table that is only written and summarised needs no pandas (0.2 s of a short command): gshlab.table
+    light = not outputs.get("plot") and test.figure in ("axisym", "oedometer")
+    df, tables, meta = run_outputs(test, run, light=light)
     failed = bool(run.failed)
     if failed:
         meta["partial"] = True
@@ -113,9 +115,11 @@ def summary(test, run, df, verbose: bool) -> str:
             lines.append(f"{model:>12}  |σ̇| from {r.min():10.1f} (α = {g['alpha_deg'][r.idxmin()]:5.1f}°) to "
                          f"{r.max():10.1f} kPa (α = {g['alpha_deg'][r.idxmax()]:5.1f}°) per unit strain")
         return "\n".join(lines)
+    from ..table import Table
+
     lines = []
     for r in run.results:
-        g = r.frame()
+        g = r.frame() if test.figure == "dss" else Table(r.data())
         s = r.stats
         if test.figure == "dss":
             from ..tests_lab.dss import summary_line as dss_line
@@ -124,7 +128,7 @@ def summary(test, run, df, verbose: bool) -> str:
         else:
             line = f"{r.model.label:>12}  " + summary_line(test.name, g)
         if verbose:
-            line += (f"  | {r.integrator} steps {s.steps} (rejected {s.rejected})  rhs {s.rhs_evals}  "
+            line += (f"  | {r.integrator} ({_kernels(s)}) steps {s.steps} (rejected {s.rejected})  rhs {s.rhs_evals}  "
                      f"{s.seconds * 1e3:.1f} ms  error estimate {s.error_estimate:.1e}  "
                      f"control iterations <= {s.control_iterations}, residual <= {s.control_residual:.1e}")
         if r.stopped:
@@ -133,13 +137,22 @@ def summary(test, run, df, verbose: bool) -> str:
     return "\n".join(lines)
 
 
+def _kernels(stats) -> str:
+    """Which kernels the run used, as --verbose says it (gshlab.jit)."""
+    text = {"python": "interpreted", "numba": "compiled", "python+numba": "interpreted, then compiled"}.get(
+        stats.backend, stats.backend or "no step")
+    return text + (f"; {stats.redone_seconds * 1e3:.0f} ms interpreted redone" if stats.redone_seconds else "")
+
+
 def summary_line(test: str, g) -> str:
     """One model's numbers an engineer reads first (definitions: :mod:`gshlab.tests_lab.metrics`): drained triaxial
     φ_peak, ε_a there, q_max, ε_v at the end; undrained p′_min, u_max and the phase transformation; oedometer K0 at
     the end of loading and C_c; cyclic the per-cycle table in one line; a run file q_max, q_end, p_end, e_end."""
+    import numpy as np
+
     from ..tests_lab import metrics
 
-    cols = {c: g[c].to_numpy() for c in g.columns}
+    cols = {c: np.asarray(g[c]) for c in g.columns}
     q, e_end = cols["q"], float(cols["e"][-1])
     q_big = float(q[int(abs(q).argmax())])
     if test == "triaxial" and "u_pore" not in cols:

@@ -120,6 +120,10 @@ class Result:
         """pandas DataFrame with the SPEC columns, then cycle/u_pore where they apply, then model-state columns."""
         import pandas as pd
 
+        return pd.DataFrame(self.data())
+
+    def data(self) -> dict:
+        """The columns of :meth:`frame` as arrays, in its order (``model`` as one label for every row)."""
         cols = axisym_columns(self.stress, self.strain)
         data = {"model": self.model.label, "step": np.arange(len(self.t))}
         data.update(cols)
@@ -135,7 +139,7 @@ class Result:
         data["segment"] = self.segment
         for k, v in self.model.extra_columns(self.state, self.void_ratio).items():
             data[k] = v
-        return pd.DataFrame(data)
+        return data
 
     def metadata(self) -> dict:
         d = {"model": self.model.label, "name": self.model.name, "integrator": self.integrator, "tol": self.tol}

@@ -322,32 +322,40 @@ class LabRun:
         (``columns_left_out``); a single-model run keeps them all."""
         import pandas as pd
 
-        frames = self._frames()
+        frames = [pd.DataFrame(d) for d in self._columns()]
         if not frames:
             return pd.DataFrame()
-        if len(frames) == 1:  # nothing to leave out or join (the metadata reads only its column names)
+        if len(frames) == 1:  # nothing to leave out or join
             return frames[0]
-        shared = [c for c in frames[0].columns if all(c in f.columns for f in frames[1:])]
+        shared = self._shared()
         return pd.concat([f[shared] for f in frames], ignore_index=True, sort=False)
 
-    def _frames(self) -> list:
-        """Each model's table, with the material it ran with (the column ``material``); built once per set of
-        results (the table and the metadata both read them)."""
+    def table(self):
+        """:meth:`frame` without pandas (a :class:`gshlab.table.Table`: the same columns, rows and CSV bytes)."""
+        from ..table import Table
+
+        parts = self._columns()
+        return Table.joined(parts, self._shared()) if parts else Table({})
+
+    def _columns(self) -> list[dict]:
+        """Each model's columns (:meth:`Result.data`), with the material it ran with (the column ``material``); built
+        once per set of results (the table and the metadata both read them)."""
         key = tuple(id(r) for r in self.results)
-        cached = self.__dict__.get("_frames_cache")
+        cached = self.__dict__.get("_columns_cache")
         if cached is None or cached[0] != key:
-            out = []
-            for r in self.results:
-                f = r.frame()
-                f["material"] = getattr(r.model, "material", "") or ""
-                out.append(f)
-            cached = self.__dict__["_frames_cache"] = (key, out)
+            out = [dict(r.data(), material=getattr(r.model, "material", "") or "") for r in self.results]
+            cached = self.__dict__["_columns_cache"] = (key, out)
         return cached[1]
 
+    def _shared(self) -> list[str]:
+        """The columns every model's table has, in the first one's order."""
+        parts = self._columns()
+        return [c for c in parts[0] if all(c in p for p in parts[1:])] if parts else []
+
     def columns_left_out(self) -> list[str]:
-        frames = self._frames()
-        cols = {c for f in frames for c in f.columns}
-        return sorted(c for c in cols if not all(c in f.columns for f in frames))
+        parts = self._columns()
+        cols = {c for p in parts for c in p}
+        return sorted(c for c in cols if not all(c in p for p in parts))
 
     @property
     def stopped(self):

@@ -370,13 +370,14 @@ def api_frame(test: LabTest, run):
     return df
 
 
-def run_outputs(test: LabTest, run) -> tuple:
+def run_outputs(test: LabTest, run, light: bool = False) -> tuple:
     """(table, {output option: further table}, metadata) of a run: the metadata holds the further tables under their
     keys (with ``KEY_left_out`` where a table left values out) and ``units``, the unit of every column of every table
-    (and of every metric of a comparison), as ``--json`` writes it."""
+    (and of every metric of a comparison), as ``--json`` writes it. ``light``: the table as a
+    :class:`gshlab.table.Table` where the test has no further tables (no pandas imported), else a DataFrame."""
     from .units import units_of
 
-    df = run.frame()
+    df = run.table() if light and not test.tables else run.frame()
     meta = run.metadata()
     tables = {}
     for out_name, (key, make) in test.tables.items():
