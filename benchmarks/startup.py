@@ -82,8 +82,9 @@ def warm_cache(env: dict, timeout: float = 3600.0) -> float:
     """Fill the cache (python -m gshlab.warm), or wait for the background compiler that is filling it: the
     seconds it took until the cache was marked complete."""
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "gshlab.warm"], env=env, check=True, stderr=subprocess.DEVNULL)
     done = cache_folder(env) / "warm.done"
+    if not done.exists():
+        subprocess.run([sys.executable, "-m", "gshlab.warm"], env=env, check=True, stderr=subprocess.DEVNULL)
     while not done.exists():
         if time.perf_counter() - t0 > timeout:
             raise SystemExit(f"the kernel cache was not complete after {timeout:.0f} s")

@@ -72,7 +72,7 @@ COMPILE_SECONDS = 75
 #: switching costs — numba's import (0.3 s of CPU on this project's machine) and its first use with the kernels of
 #: a GSH and a vw triaxial loaded from the cache (0.6-0.7 s)
 SWITCH_SECONDS = 1.0
-#: what one interpreted step costs before a process has measured its own (explicit, implicit methods)
+#: what one interpreted step costs (CPU seconds) before a process has measured its own (explicit, implicit methods)
 PRIOR_STEP_SECONDS = (0.003, 0.025)
 #: the file the background compiler writes when the cache holds every kernel the lab tests use
 DONE_FILE = "warm.done"
@@ -312,9 +312,9 @@ def _stack_array(shape: tuple):
     """``scratch6`` / ``scratch66``: a kernel's scratch array (gshlab._codegen.stack_array); ``np.empty(shape)``
     when called from Python."""
 
-    def scratch():
-        import numpy as np
+    import numpy as np
 
+    def scratch():
         return np.empty(shape)
 
     if _ACTIVE:
@@ -417,7 +417,8 @@ _READY = {"done": False, "checked": -1e9}
 
 
 def note_interpreted(seconds: float, steps: int = 0) -> None:
-    """Book interpreted kernel work (a segment, an audit) toward the switch."""
+    """Book interpreted kernel work (a segment, an audit: CPU seconds, as the switch's cost is measured, so that a
+    loaded machine does not change the choice) toward the switch."""
     if not _ACTIVE:
         _SPENT[0] += seconds
         _SPENT[1] += steps
@@ -588,6 +589,7 @@ def _setup_numba():
                 body = len(meta).to_bytes(4, "little") + meta + payload
                 with self._open_for_write(self._data_path(name)) as f:
                     f.write(ENTRY_FORMAT + hashlib.sha256(body).digest() + body)
+                caching._cache_log("[cache] data saved to %r", self._data_path(name))
                 self._save_index(overloads)
 
         def load(self, key):
@@ -595,11 +597,13 @@ def _setup_numba():
             name = overloads.get(key)
             if name is None:
                 return None
+            path = self._data_path(name)
             try:
-                with open(self._data_path(name), "rb") as f:
+                with open(path, "rb") as f:
                     raw = f.read()
             except OSError:  # removed while the index still names it
                 return None
+            caching._cache_log("[cache] data loaded from %r", path)
             head = len(ENTRY_FORMAT)
             body = raw[head + 32:]
             if raw[:head] != ENTRY_FORMAT or hashlib.sha256(body).digest() != raw[head:head + 32]:

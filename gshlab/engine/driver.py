@@ -253,18 +253,20 @@ def integrate(integ, prob: Problem, y, out_t, tol, T_total, steps, D, stats: Run
     bit for bit, so the outcome is what either alone gives. Books ``seconds`` (the kept integration),
     ``compile_seconds`` (loading kernels), ``redone_seconds`` (the interpreted attempt redone) and the backend."""
     tic = time.perf_counter()
-    budget = jit.step_budget(prob.max_steps, integ.implicit) if integ.step_budget else None
-    if not integ.step_budget:
+    if integ.step_budget:
+        budget = jit.step_budget(prob.max_steps, integ.implicit)
+    else:  # no budget to try within: it may only switch before it
+        budget = None
         jit.consider_switch()
     integ.prepare(prob, y, out_t, tol, T_total, steps, D)
     stats.compile_seconds += time.perf_counter() - tic
     interpreted = not jit.active()
-    tic = time.perf_counter()
+    cpu, tic = time.process_time(), time.perf_counter()
     out = integ.integrate_segment(prob if budget is None else replace(prob, max_steps=budget), y, out_t, tol,
                                   T_total, steps, D)
     took = time.perf_counter() - tic
-    if interpreted:
-        jit.note_interpreted(took, out.steps + out.rejected)
+    if interpreted:  # booked in CPU time, as the switch's cost is measured: a loaded machine does not change the choice
+        jit.note_interpreted(time.process_time() - cpu, out.steps + out.rejected)
     if budget is not None and out.status == STATUS_MAX_STEPS:
         tic = time.perf_counter()
         interpreted = not jit.activate()

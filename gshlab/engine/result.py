@@ -35,6 +35,7 @@ class RunStats:
     backend: str = ""
     #: interpreted integration of a segment that outgrew its step budget and was redone compiled (not in seconds)
     redone_seconds: float = 0.0
+    audit_backend: str = ""  # the kernels the audit ran on ("python" or "numba"; "" without an audit)
 
     def used(self, backend: str) -> None:
         if backend not in self.backend.split("+"):
@@ -55,7 +56,8 @@ class RunStats:
                 "audit_rhs_evals": self.audit_rhs_evals,
                 "error_estimate": self.error_estimate,
                 "control_iterations_max": self.control_iterations, "control_residual_max": self.control_residual,
-                "jacobians": self.jacobians, "backend": self.backend, "redone_seconds": self.redone_seconds}
+                "jacobians": self.jacobians, "backend": self.backend, "redone_seconds": self.redone_seconds,
+                "audit_backend": self.audit_backend}
 
 
 @dataclass

@@ -623,7 +623,8 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
             packs, envs = execute_in_process(batches, bar)
         else:
             where = f"{jobs} local processes"
-            # the first point here: compiles the kernels once (if the cache is cold) before the workers load them
+            # the first point here: with GSHLAB_JIT=1 it compiles a cold cache once before the workers load it (by
+            # default it starts the background compiler, and each process switches where its work pays: gshlab.jit)
             first, rest = batches[0].points[:1], batches[0].points[1:]
             warm, _ = execute_in_process([make(first)], bar)
             batches[0] = make(rest)

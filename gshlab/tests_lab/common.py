@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -431,9 +432,12 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
         check_void_ratio(res, getattr(model, "material", None))
         if _AUDIT.get():
             interpreted = not jit.consider_switch()  # the audit's kernels: compiled where the run has found it pays
+            cpu = time.process_time()
             audit(res, scene, auto=auto, values=values)
             if interpreted:
-                jit.note_interpreted(res.stats.audit_seconds)
+                jit.note_interpreted(time.process_time() - cpu)
+            if res.dropped or res.stats.audit_seconds:
+                res.stats.audit_backend = "python" if interpreted else "numba"
         run.results.append(res)
     return run
 
@@ -486,7 +490,6 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     ``res.stats.audit_seconds``; with ``auto`` (the scene chose the effects) warn where one exceeds
     max(tol, the scene's allowance), with advice spelled for where the run came from (``values["_source"]``)."""
     import sys
-    import time
 
     from ..engine.audit import COUNTERS, RHS, audit_plans, relative_contributions
     from ..scenes import allowance
