@@ -18,6 +18,8 @@ result; every run reports the one it used (``backend`` in the JSON, ``--verbose`
   line says so, a terminal also gets a running count).
 * ``0``: interpreted always (numba is never imported, nothing is compiled).
 
+(``true``/``yes``/``on`` mean 1, ``false``/``no``/``off`` mean 0, any other value means ``auto``.)
+
 The compiled code is cached on disk, in a folder keyed by a **content hash** of every kernel source file and the
 numba, llvmlite, numpy and Python versions (:func:`cache_key`): numba invalidates a cached function only when *its
 own* source file changes, not when a kernel it calls (in another file) does, so any edit of a kernel file starts a

@@ -37,6 +37,7 @@ WARM_RUNS = (
     ("moduli", {"model": "gsh,vw,vw+igs,kolymbas", "material": "karlsruhe"}),
     ("yield", {"model": "gsh,vw,kolymbas", "material": "karlsruhe", "lode_angles": 3}),
     ("envelope", {"model": "gsh,vw,kolymbas", "material": "karlsruhe", "directions": 4}),
+    ("rates", {"material": "karlsruhe", "samples": 2, "directions": 8}),
     ("run", {"document": {"model": "vw", "start": {"p0": 100.0}, "segment": [
         {"sig_a": {"by": 50.0}, "sig_r": "hold", "points": 3, "stop": "q >= 30"},
         {"eps_q": {"by": 0.001}, "p": "hold", "points": 3}]}}),
@@ -89,6 +90,10 @@ def _publish(path: str, record: dict) -> None:
 
 def main(argv=None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
+    if any(a != "--background" for a in args):
+        print("usage: python -m gshlab.warm [--background]  (fills the kernel cache; --background: niced)",
+              file=sys.stderr)
+        return 2
     if os.environ.get("GSHLAB_JIT", "").strip().lower() in ("0", "false", "no", "off", "python"):
         print("gshlab.warm: GSHLAB_JIT=0 runs interpreted kernels: nothing to compile", file=sys.stderr)
         return 0

@@ -196,3 +196,18 @@ def test_a_cold_cache_starts_one_niced_detached_compiler_and_the_run_goes_on(tmp
         os.kill(pid, signal.SIGTERM)
         assert _gone(pid)
     assert not (folders[0] / jit.DONE_FILE).exists()  # stopped before it was done: not marked complete
+
+
+def test_the_background_compiler_runs_every_lab_test_model_and_integrator():
+    """What it compiles is what a process that switches may call: a lab test or model added without a warm-up run
+    would compile in the foreground of the first command that switches."""
+    from gshlab import warm
+    from gshlab.engine.integrators import registry
+    from gshlab.models.registry import MODELS
+    from gshlab.tests_lab.catalog import TESTS
+
+    runs = list(warm._runs())
+    assert {test for test, _ in runs} == set(TESTS)
+    specs = {m for _, options in runs for m in str(options.get("model", "")).split(",") if m}
+    assert {m.split("+")[0] for m in specs} | {"vw"} >= set(MODELS)
+    assert {options.get("integrator") for _, options in runs} >= set(registry())
