@@ -1,4 +1,4 @@
-"""``python -m gshlab.warm``: fill the kernel cache now — compile every kernel the lab tests use — and mark it complete.
+"""``python -m gshlab.warm``: fill the kernel cache now (compile every kernel the lab tests use) and mark it complete.
 
 This is what the background compiler does (:func:`gshlab.jit.start_background` starts it with ``--background``:
 niced, in a session of its own, its output appended to ``warm.log`` in the cache folder). Only one runs per cache

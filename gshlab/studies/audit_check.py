@@ -109,11 +109,10 @@ def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "
     import pandas as pd
 
     from .. import jit
-
-    jit.activate()
     from ..materials import MATERIALS
     from ..scenes import SCENE_RUNS
 
+    jit.activate()
     rows = []
     for scene in scenes or SCENE_RUNS:
         test, kw = SCENE_RUNS[scene]

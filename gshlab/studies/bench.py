@@ -254,9 +254,9 @@ def warm_up(integrators, log=None) -> float:
     or GSHLAB_JIT=0)."""
     from .. import jit
     from ..engine.driver import simulate
+    from ..engine.path import Control, Path, Segment
 
     jit.activate()
-    from ..engine.path import Control, Path, Segment
 
     t0 = time.perf_counter()
     scene = SCENES[0]
