@@ -42,6 +42,7 @@ WARM_RUNS = (
         {"sig_a": {"by": 50.0}, "sig_r": "hold", "points": 3, "stop": "q >= 30"},
         {"eps_q": {"by": 0.001}, "p": "hold", "points": 3}]}}),
 )
+LOG_BYTES = 1_000_000  # warm.log is emptied by a background start beyond this size
 #: every integrator once, on a short vw triaxial
 INTEGRATOR_RUN = ("triaxial", {"model": "vw", "material": "karlsruhe", "axial_strain": 0.002, "points": 3})
 
@@ -113,6 +114,9 @@ def main(argv=None) -> int:
         if not mine:
             print("gshlab.warm: another process is filling this cache", file=sys.stderr)
             return 0
+        log = os.path.join(folder, "warm.log")
+        if "--background" in args and os.path.exists(log) and os.path.getsize(log) > LOG_BYTES:
+            os.truncate(log, 0)  # the earlier attempts' lines (appended by every start) do not pile up
         print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} gshlab.warm (pid {os.getpid()}): compiling into {folder}",
               file=sys.stderr, flush=True)
         tic, cpu = time.perf_counter(), time.process_time()
