@@ -2,12 +2,27 @@ import os
 import sys
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # The suite runs the compiled kernels (a cold cache compiles once, in the foreground): the default "auto" would start
 # a background compiler and switch mid-suite; tests/test_jit_paths.py checks "auto" itself. GSHLAB_JIT=0 (the
 # interpreted kernels) is kept where given.
 os.environ.setdefault("GSHLAB_JIT", "1")
+
+# Hypothesis profiles. "ci", the default: derandomized (each test draws the same cases on every run and every clone)
+# and no example database (no `.hypothesis` store that replays a failure found once on every later run of a clone).
+# "seeded": the same with random draws; `--hypothesis-seed N` picks it (a derandomized test ignores the seed), so
+# `python -m pytest --hypothesis-seed 3` explores other cases, reproducibly. Every hypothesis settings object in tests/
+# takes its derandomize from here (tests/cases.py: DERANDOMIZE) and database=None.
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True)
+settings.register_profile("seeded", derandomize=False, database=None, deadline=None, print_blob=True)
+settings.load_profile("ci")
+
+
+def pytest_configure(config):
+    if config.getoption("--hypothesis-seed", None) is not None and not config.getoption("--hypothesis-profile", None):
+        settings.load_profile("seeded")
 
 
 def run_cli(*args, input=None):

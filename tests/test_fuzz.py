@@ -9,13 +9,15 @@ from io import StringIO
 
 import numpy as np
 import pandas as pd
+from cases import DERANDOMIZE
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gshlab
 from gshlab.errors import InputError
 
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
+FUZZ = settings(max_examples=60, deadline=None, derandomize=DERANDOMIZE, database=None,
+                suppress_health_check=[HealthCheck.too_slow])
 
 NUMBERS = st.sampled_from(["100", "-1", "0", "nan", "inf", "abc", "1e308", "0.7", "1e-4", "", "3", "-0.2", "0.01"])
 VALUES = {

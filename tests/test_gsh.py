@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from gsh_helpers import preset
+from cases import DERANDOMIZE
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -20,7 +21,8 @@ from gshlab.tensor import I6, axisym, deviatoric_state, from_mandel, k_spin_term
 
 A_KPA = 4.72e6  # a typical A (kPa): Ham River A0 at e = 0.7
 XI = 5.0 / 3.0
-HYP = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+HYP = settings(max_examples=60, deadline=None, derandomize=DERANDOMIZE, database=None,
+               suppress_health_check=[HealthCheck.too_slow])
 
 
 def rotation(angles) -> np.ndarray:

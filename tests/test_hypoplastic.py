@@ -18,6 +18,7 @@ from _hypo_reference import (
     triaxial_D,
     vw_rate_tensor,
 )
+from cases import DERANDOMIZE
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -29,7 +30,7 @@ from gshlab.models.hypoplastic import Kolymbas, VonWolffersdorff, bound_directio
 from gshlab.models.registry import model_class
 from gshlab.tensor import deviatoric_state, from_mandel, sigma_s_of, to_mandel
 
-SETTINGS = settings(max_examples=40, deadline=None)
+SETTINGS = settings(max_examples=40, deadline=None, derandomize=DERANDOMIZE, database=None)
 VW_SANDS = ["karlsruhe", "hochstetten", "toyoura", "hostun", "karlsruhe-fine"]
 KOL_SETS = ["wu-dense-karlsruhe", "wu-02", "wu-05", "wu-06"]
 

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from _hypo_reference import mandel_rotation, random_rotation, strain_path
+from cases import DERANDOMIZE
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -14,7 +15,7 @@ from gshlab.errors import InputError
 from gshlab.models.hypoplastic import VonWolffersdorff
 from gshlab.tensor import deviatoric_state
 
-SETTINGS = settings(max_examples=40, deadline=None)
+SETTINGS = settings(max_examples=40, deadline=None, derandomize=DERANDOMIZE, database=None)
 SIG = deviatoric_state(150.0, 0.45, 20.0)
 E0 = 0.70
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from cases import DERANDOMIZE
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -32,7 +33,7 @@ SMALL = ("--model", "vw", "--axial-strain", "0.01", "--points", "3")
 #: q at the end of SMALL (vw, Karlsruhe sand, drained, p0 = 100 kPa): any admissible rate must give it
 Q_SMALL = 142.2404318
 
-FAST = settings(max_examples=30, deadline=None, derandomize=True, database=None,
+FAST = settings(max_examples=30, deadline=None, derandomize=DERANDOMIZE, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 SEGMENT = '[[segment]]\neps_a = {by = 0.01}\nsig_r = "hold"\npoints = 3\n'
 

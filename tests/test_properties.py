@@ -19,7 +19,7 @@ from gshlab.errors import InputError
 from gshlab.tensor import from_mandel, to_mandel
 from gshlab.tests_lab.common import build_model
 
-from cases import cases_run
+from cases import DERANDOMIZE, cases_run
 
 CASES = 25
 
@@ -104,7 +104,7 @@ def _rotation(a, b, c):
     return rz(a) @ ry(b) @ rz(c)
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=12, deadline=None, derandomize=DERANDOMIZE, database=None)
 @given(st.sampled_from(["vw", "kolymbas", "gsh"]), st.floats(0, 2 * math.pi), st.floats(0, math.pi),
        st.floats(0, 2 * math.pi))
 def test_objectivity_a_rotated_strain_path_gives_the_rotated_response(model, a, b, c):

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from cases import DERANDOMIZE
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -370,7 +371,7 @@ def test_envelope_columns_and_dp_dq_consistency():
 states = st.tuples(st.floats(20.0, 400.0), st.floats(-0.5, 1.0))  # p [kPa], η-like ratio q/p
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=DERANDOMIZE, database=None)
 @given(s=states, which=st.sampled_from(["kolymbas", "vw"]))
 def test_hypoplastic_envelope_is_an_ellipse_centred_on_the_nonlinear_term(s, which):
     """σ̇(α) = L:D(α) + N|D(α)|: opposite directions sum to 2N and differ by 2L:D (Gudehus' envelope)."""
