@@ -15,8 +15,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 
-def vw_rate_tensor(T, e, D, par, density=True):
-    """T̊ of von Wolffersdorff (PHYSICS §H2), tension positive; par with phi_c [deg], hs [kPa]."""
+def vw_rate_tensor(T, e, D, par, density=True, fd=None, fe=None):
+    """T̊ of von Wolffersdorff (PHYSICS §H2), tension positive; par with phi_c [deg], hs [kPa]. ``fd``, ``fe`` given
+    replace the pycnotropy factors (the edge e = e_d is tested with f_d = 0; f_d itself is real only for e ≥ e_d)."""
     trT = np.trace(T)
     Th = T / trT
     Ts = Th - np.eye(3) / 3.0
@@ -28,8 +29,12 @@ def vw_rate_tensor(T, e, D, par, density=True):
     hs, n = par["hs"], par["n"]
     x = math.exp(-((-trT / hs) ** n))
     ei, ec, ed = par["ei0"] * x, par["ec0"] * x, par["ed0"] * x
-    fd = (max(e - ed, 0.0) / (ec - ed)) ** par["alpha"] if density else 1.0  # round-off at e = e_d
-    fe = (ec / e) ** par["beta"] if density else 1.0
+    if fd is None:
+        if density and e < ed:
+            raise ValueError(f"f_d is not real below e_d: e = {e!r} < e_d = {ed!r}")
+        fd = ((e - ed) / (ec - ed)) ** par["alpha"] if density else 1.0
+    if fe is None:
+        fe = (ec / e) ** par["beta"] if density else 1.0
     fb = (hs / n) * ((1 + ei) / ei) * (par["ei0"] / par["ec0"]) ** par["beta"] * (-trT / hs) ** (1 - n) / (
         3 + a * a - math.sqrt(3) * a * ((par["ei0"] - par["ed0"]) / (par["ec0"] - par["ed0"])) ** par["alpha"])
     nD = np.linalg.norm(D)

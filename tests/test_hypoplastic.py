@@ -68,6 +68,14 @@ def e_between(model, p, frac):
     return ed + frac * (ei - ed)
 
 
+#: the smallest start fraction (e − e_d)/(e_i − e_d) the tensor-equation property test draws. f_d = x^α, x = (e − e_d)/
+#: (e_c − e_d), has an infinite slope at e_d: the kernel and the reference each compute e_d from p their own way, and
+#: the round-off between them, δ ≲ 4u·e_d (u = 2⁻⁵³; measured ≤ 2.4u·e_d), moves f_d by α x^(α−1) δ/(e_c − e_d) —
+#: by (δ/(e_c − e_d))^α ≈ 1e-2 at x = 0 for α = 0.13, where the comparison asks for 1e-10. From FRAC_MIN up the shift
+#: stays below 1e-12 for every sand (checked in test_vw_at_the_edge_e_d, which tests the edge itself on its own).
+FRAC_MIN = 1e-4
+ROUND_OFF_ED = 4.0 * np.finfo(float).eps / 2  # δ/e_d: the relative round-off of e_d(p) between two computations
+
 angles = st.tuples(*(st.floats(0.0, 2 * math.pi) for _ in range(3)))
 unit6 = st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array).filter(lambda d: np.linalg.norm(d) > 0.1)
 states = st.fixed_dictionaries({
@@ -77,16 +85,60 @@ states = st.fixed_dictionaries({
 
 # ---------------------------------------------------------------------------------------------- the equations
 @SETTINGS
-@given(s=states, sand=st.sampled_from(VW_SANDS), density=st.booleans())
-def test_vw_matches_the_tensor_equation(s, sand, density):
-    """The Mandel kernel reproduces PHYSICS §H2 written with 3×3 tensors in the tension-positive convention."""
+@given(s=states, frac=st.floats(FRAC_MIN, 1.0), sand=st.sampled_from(VW_SANDS), density=st.booleans())
+def test_vw_matches_the_tensor_equation(s, frac, sand, density):
+    """The Mandel kernel reproduces PHYSICS §H2 written with 3×3 tensors in the tension-positive convention, at starts
+    where the comparison is well-conditioned (frac ≥ FRAC_MIN: why there; the edge e = e_d is tested below)."""
     m = vw(sand, effects=["density"] if density else [])
     sig, _ = rotated_state(s["p"], s["ratio"], s["lode"], s["angles"])
-    e = e_between(m, s["p"], s["frac"])
+    e = e_between(m, s["p"], frac)
     ref = vw_rate_tensor(-from_mandel(sig), e, -from_mandel(s["D"]), public_vw_par(m), density=density)
     sd, qd = m.rates(state_q(m, sig), e, s["D"])
     assert np.allclose(sd, -to_mandel(ref), rtol=1e-10, atol=1e-10 * np.abs(sd).max())
     assert np.all(qd[6:] == 0.0)  # h stays 0 without igs
+
+
+@pytest.mark.parametrize("sand", VW_SANDS)
+def test_vw_at_the_edge_e_d(sand):
+    """The edge e = e_d (docs/physics.md §H4): f_d = 0, so the |D| term is absent and σ̇ = f_b f_e/(T̂:T̂)[F² D +
+    a² T̂ (T̂:D)] with f_e = (e_c/e_d)^β = (e_c0/e_d0)^β — the equation written for the edge (the reference with
+    f_d = 0 and that f_e), independent of how either side rounds e_d(p). Below e_d the kernel clamps e to e_d: the
+    same rate to 1e-10. At e = e_d as computed here (it may differ from the kernel's by round-off δ) the rate is the
+    edge's within the round-off band (δ/(e_c − e_d))^α of the |D| term. Above it, nothing is snapped: f_d rises as
+    x^α (0.17 at x = 1e-6 for α = 0.13), matching the full reference from x = 1e-6 on, where the drawn starts of the
+    property test begin to be well-conditioned (FRAC_MIN). A start at e = e_d is accepted, one below it refused."""
+    m = vw(sand, effects=["density"])
+    par = public_vw_par(m)
+    alpha, fe_edge = par["alpha"], (par["ec0"] / par["ed0"]) ** par["beta"]
+    rng = np.random.default_rng(26)
+    for _ in range(8):
+        p = float(np.exp(rng.uniform(math.log(5.0), math.log(3000.0))))
+        sig, _ = rotated_state(p, rng.uniform(0.0, 0.6), rng.uniform(0.0, 60.0), rng.uniform(0.0, 2 * math.pi, 3))
+        D = rng.normal(size=6)
+        T, DT = -from_mandel(sig), -from_mandel(D)
+        edge = -to_mandel(vw_rate_tensor(T, None, DT, par, fd=0.0, fe=fe_edge))
+        n_term = -to_mandel(vw_rate_tensor(T, None, DT, par, fd=1.0, fe=fe_edge)) - edge  # the |D| term at f_d = 1
+        scale = np.abs(edge).max()
+        ei, ec, ed = m.void_ratios(p)
+        delta = ROUND_OFF_ED * ed / (ec - ed)  # the round-off of x = (e − e_d)/(e_c − e_d)
+        assert FRAC_MIN * (ei - ed) / (ec - ed) > (alpha * delta / 1e-12) ** (1.0 / (1.0 - alpha))  # FRAC_MIN's why
+
+        below = m.rates(state_q(m, sig), ed * (1.0 - 1e-9), D)[0]
+        assert np.allclose(below, edge, rtol=1e-10, atol=1e-10 * scale)
+        at = m.rates(state_q(m, sig), ed, D)[0]
+        assert np.abs(at - edge).max() <= delta ** alpha * np.abs(n_term).max() + 1e-10 * scale
+        for x in (1e-6, 1e-3, 0.5):
+            e = ed + x * (ec - ed)
+            sd = m.rates(state_q(m, sig), e, D)[0]
+            ref = -to_mandel(vw_rate_tensor(T, e, DT, par))
+            assert np.allclose(sd, ref, rtol=1e-10, atol=1e-10 * np.abs(sd).max())
+            if x == 1e-6:  # f_e has moved by β x (e_c − e_d)/e_d ≈ 1e-6: the jump is f_d's
+                assert np.abs(sd - edge).max() / np.abs(n_term).max() == pytest.approx(x ** alpha, rel=1e-4)
+    for p in (100.0, 250.0):  # 3p/3 = p exactly: the start check sees this e_d
+        ed = m.void_ratios(p)[2]
+        m.check_start(np.array([p, p, p, 0.0, 0.0, 0.0]), ed)
+        with pytest.raises(InputError, match="outside"):
+            m.check_start(np.array([p, p, p, 0.0, 0.0, 0.0]), ed * (1.0 - 1e-9))
 
 
 @SETTINGS

@@ -35,7 +35,12 @@ Traps handled (PHYSICS §H4)
   continues on the substitute and ``p_floor`` reports +1.
 * e outside [e_d, e_i] (vw). Margins ``e_below_ed`` = e − e_d(p) and ``e_above_ei`` = e_i(p) − e. Inside the kernels
   f_d and f_e use e clamped to [e_d, e_i] (f_d = 0 at e_d: the |D| term vanishes there). ``check_start`` refuses a
-  start state outside the bounds with the computed e_d, e_i in the message.
+  start state outside the bounds with the computed e_d, e_i in the message; a start at e_d itself is accepted.
+* e → e_d (vw): f_d = x^α, x = (e − e_d)/(e_c − e_d), has an infinite slope at e_d. It is evaluated as published, not
+  smoothed or snapped: 0 at (and below) e_d, x^α above. The round-off δ ≈ 4u·e_d of e_d(p) (u = 2⁻⁵³) moves f_d by
+  α x^(α−1) δ/(e_c − e_d), and by up to (δ/(e_c − e_d))^α at the edge itself (1e-2 for α = 0.13): the |D| term of a
+  state is set by its inputs to a relative tol only where x ≥ (α δ/((e_c − e_d) tol))^(1/(1−α)) — x ≥ 2.2e-13 at the
+  default tol 1e-5 for every built-in sand, 1.3e-7 at 1e-10 (docs/physics.md §H4).
 * Negative radicand of F (high obliquity, beyond the tension cutoff). Margin ``F_radicand`` = the radicand; inside the
   kernels it is clamped at 0, the denominator 2 + √2 tanψ cos3θ at 1e-12 and F at 1e-6, so L and N stay finite.
 * The |D| kink at D = 0 is left to the rate form (the engine's closed-form mixed solve); nothing is smoothed.
