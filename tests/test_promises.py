@@ -783,18 +783,25 @@ def test_every_cache_entry_is_checked_when_it_is_loaded(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------------------------------------ signals, stdout
 def _interrupt_while_writing(monkeypatch, signum):
-    """Send ``signum`` to this process in the middle of writing the CSV (the real handler then runs), whether the
-    table is a DataFrame or the command line's pandas-free gshlab.table.Table."""
+    """Deliver ``signum`` in the middle of writing the CSV, whatever the machine's load, whether the table is a
+    DataFrame or the command line's pandas-free gshlab.table.Table. The writer signals its own thread: a signal aimed
+    at the calling thread is delivered before ``signal.pthread_kill`` returns, and CPython runs the real handler
+    inside that call, so the handler's exception comes out of it — nothing is left to the scheduler. (``os.kill`` of
+    the process, with a sleep for the handler to interrupt, did not: POSIX promises delivery to the caller before
+    ``kill`` returns only when no other thread has the signal unblocked, and numpy's BLAS threads do; it exited 0
+    under load.) If no handler raises, the write fails with an AssertionError, never passes by chance."""
+    import threading
+
     from gshlab.table import Table
 
     for cls in (pd.DataFrame, Table):
-        def slow_to_csv(self, *a, real=cls.to_csv, **k):
+        def interrupted_to_csv(self, *a, real=cls.to_csv, **k):
+            assert threading.current_thread() is threading.main_thread()  # where Python runs signal handlers
             real(self.head(1), *a, **k)  # part of the file is in the temporary file
-            os.kill(os.getpid(), signum)
-            time.sleep(0.5)  # the handler interrupts this
-            return real(self, *a, **k)
+            signal.pthread_kill(threading.get_ident(), signum)  # the handler raises here
+            raise AssertionError(f"signal {signum} did not interrupt the write")  # (an internal error: exit 1)
 
-        monkeypatch.setattr(cls, "to_csv", slow_to_csv)
+        monkeypatch.setattr(cls, "to_csv", interrupted_to_csv)
 
 
 @pytest.mark.parametrize("signum, code, line", [(signal.SIGINT, 130, "Error: interrupted"),
