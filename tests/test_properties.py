@@ -62,10 +62,22 @@ def admitted(case, scale=1.0):
         assume(False)
 
 
+def known_engine_failure(case, res) -> bool:
+    """The one class of admissible cases the engine does not yet end at a named limit, held to account by the strict
+    xfail test_vw_igs_sheared_with_stresses_held_at_its_critical_state_stops_at_a_named_limit: vw+igs sheared with
+    σ_a and σ_r held ends in step_underflow after control_no_convergence. Some seeds draw it (``--hypothesis-seed 2``
+    draws that very case); it is rejected here, not passed, and when the engine's fix lands the xfail flips and this
+    goes with it."""
+    s = res.stopped
+    return (case[0] == "vw+igs" and any(kind == "shear" for kind, _ in case[4]) and s is not None
+            and s.kind == "failure" and s.reason == "step_underflow" and "control_no_convergence" in s.message)
+
+
 def test_random_mixed_paths_stay_finite_or_stop_at_a_named_limit():
     def check(case):
         m, res = admitted(case)
         assert np.all(np.isfinite(res.y)) and np.all(np.isfinite(res.stress))
+        assume(not known_engine_failure(case, res))
         if res.stopped is not None:
             assert res.stopped.kind == "limit", res.stopped.message  # no numerical failure on admissible paths
             assert res.stopped.reason in (*m.limits, "flow_surface", "controllability_lost", "stress_range")
@@ -92,7 +104,9 @@ def test_rate_independence_through_the_engine():
                    "the run ends in a numerical failure (step_underflow after control_no_convergence) instead of a "
                    "named limit; found by hypothesis on this branch's start, e9fce4d")
 def test_vw_igs_sheared_with_stresses_held_at_its_critical_state_stops_at_a_named_limit():
-    m, res = run_of("vw+igs", 20.0, 0.0, 0.75, [("constant_p", 0.015625), ("shear", 0.015625)])
+    case = ("vw+igs", 20.0, 0.0, 0.75, [("constant_p", 0.015625), ("shear", 0.015625)])
+    m, res = run_of(*case)
+    assert not known_engine_failure(case, res)  # what the property test rejects is exactly this failure
     assert res.stopped is not None and res.stopped.kind == "limit", res.stopped
 
 def _rotation(a, b, c):
