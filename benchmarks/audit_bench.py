@@ -1,5 +1,6 @@
 """The audit against the truth: for every case and every effect the run left out, the audit's estimate of what the
-effect would have changed (``dropped``) against the rerun with the effect switched on, and what the estimate cost.
+effect would have changed (``dropped``; for a model variant such as vw+igs, ``variant_changes``) against the rerun
+with the effect switched on, and what the estimate cost.
 
     python benchmarks/audit_bench.py                  # every case (about a minute)
     python benchmarks/audit_bench.py --quick          # a subset
@@ -9,7 +10,7 @@ effect would have changed (``dropped``) against the rerun with the effect switch
 
 The relative contribution (SPEC, docs/effects.md) is max over the output rows of |σ_on − σ_off| / max |σ_off|
 (Frobenius norms of the full stress tensors), over the rows both runs have. The rerun is the same path with the
-effect switched on: ``--effects auto,NAME`` (``igs=True`` for intergranular strain) for the lab tests, the bench
+effect switched on: ``--effects auto,NAME`` (the run of ``vw+igs`` for intergranular strain) for the lab tests, the bench
 model with the effect added for the bench scenes (gshlab.studies.bench.SCENES). A row passes when the estimate is
 within a factor 3 of the rerun where the rerun exceeds 1e-3, and below 3e-3 where it does not. The viscous stress is
 never fed back (no rerun exists): its rows report the estimate alone. ``audit_s`` is the audit of the whole run (all
@@ -76,8 +77,7 @@ QUICK = ("vw triaxial (quick start)", "vw undrained cycles ±5e-5", "gsh drained
 QUICK_BENCH = ("triaxial",)
 
 
-def _row(case, model, effect, off, on, scene=""):
-    est = off.dropped.get(effect)
+def _row(case, model, effect, est, off, on, scene=""):
     rerun = path_change(off, on) if on is not None else None
     return {"case": case, "scene": scene, "model": model, "effect": effect, "estimate": est, "rerun": rerun,
             "ratio": (est / rerun if rerun else None), "ok": within_bounds(est, rerun),
@@ -123,15 +123,18 @@ def bench_rows(scenes=None, repeat=1):
                 return res
 
             off = audited()
-            cost = median_costs(audited, repeat) if off.dropped and repeat > 1 else {}
-            for effect in off.dropped:
+            estimates = dict(off.dropped)  # and a model variant's (vw+igs) under its effect's name
+            estimates.update({name.rsplit("+", 1)[1]: v for name, v in off.variant_changes.items()})
+            cost = median_costs(audited, repeat) if estimates and repeat > 1 else {}
+            for effect, est in estimates.items():
                 if effect == "viscosity":
-                    rows.append(dict(_row(f"bench {scene.name}", bm.label, effect, off, None, scene.name), **cost))
+                    rows.append(dict(_row(f"bench {scene.name}", bm.label, effect, est, off, None, scene.name),
+                                     **cost))
                     continue
                 on_effects = sorted(model.effects_with(effect))
                 twin = build_model(model.name, bm.material, dict(bm.params), on_effects)
                 on = simulate(twin, path, start)
-                rows.append(dict(_row(f"bench {scene.name}", bm.label, effect, off, on, scene.name), **cost))
+                rows.append(dict(_row(f"bench {scene.name}", bm.label, effect, est, off, on, scene.name), **cost))
     return rows
 
 

@@ -2,13 +2,19 @@
 
 A scene speaks of **effects**, not of models: it names the effects it needs (``on``; every model switches on those
 of them it has), or takes each model's defaults and names what it switches off (``off``). For every effect it
-leaves out it states the relative contribution it accepts (``allowance``); after the run each model's
-:meth:`~gshlab.models.base.Model.audit` estimates the largest contribution each left-out effect would actually have
+leaves out it states the relative contribution it accepts (``allowance``); after the run the audit
+(:func:`gshlab.tests_lab.common.audit`) estimates the largest contribution each left-out effect would actually have
 made, the JSON reports it under ``dropped``, and a warning names any effect whose estimate exceeds
 max(tol, allowance), with the way to include it.
 
+A **variant** effect (:data:`VARIANTS`: vw's intergranular strain) is not something a scene leaves out: ``vw`` is
+the model the user asked for, ``vw+igs`` (or ``--igs``) a model variant of its own, with its own state and
+parameters. No scene and no ``--effects all`` switches it on; the audit still estimates what running the variant
+would change, and reports it as a note (the JSON's ``variant_changes``), never as a left-out effect or a warning.
+
 ``--effects all`` runs the full model: every standard effect, and for GSH the dynamic granular temperature instead of
-its stationary limit (not the labelled later-literature extensions, which only an explicit list switches on);
+its stationary limit (not the labelled later-literature extensions, which only an explicit list switches on, nor a
+variant);
 ``--effects a,b,c`` exactly those; ``--effects auto,x`` the scene's choice plus x (likewise ``all,x``).
 """
 from __future__ import annotations
@@ -53,26 +59,30 @@ WHY = {
                   "(~10 % with the sands' fitted α ≈ 0.9) and cost nothing",
     "viscosity": "no viscous stress in quasi-static tests (sized by the audit, not fed back)",
     "jaumann": "coaxial path: no spin, so the Jaumann terms vanish exactly",
-    "igs": "intergranular strain only with --igs or MODEL+igs (a user choice, audited)",
+    "igs": "not part of vw: vw+igs (or --igs) is a model variant with its own state h and parameters; the audit "
+           "notes what it would change (JSON variant_changes)",
     "lowp": "the low-pressure substitute only on request (vw+lowp)",
     "ext_density_B": "a labelled later-literature extension [unverified]: only on request",
     "ext_alpha1": "a labelled later-literature extension [unverified]: only on request",
 }
+
+#: effects that make a model variant of their own (MODEL+EFFECT) rather than a part of the model that a scene leaves
+#: out: effect -> what the variant is. Never switched on by a scene or ``all``; audited as a note, not as ``dropped``.
+VARIANTS = {"igs": "intergranular strain (Niemunis & Herle 1997): a state h and the parameters R, mR, mT, beta_r, chi"}
 
 #: what every quasi-static coaxial test needs, for whichever model has it
 QUASISTATIC = frozenset({"base", "density", "elasticity", "relaxation", "tg_stationary", "convective"})
 #: accepted relative contributions (max |Δσ| / max |σ| of the path, docs/effects.md) of what the scenes leave out,
 #: chosen from the audit's calibrated numbers (benchmarks/README.md, "The audit"):
 #:
-#: * standard effects, 1 %: about the scatter of repeated laboratory element tests. Intergranular strain (vw) exceeds
-#:   it on every path measured — 11–15 % on monotonic triaxial and oedometric paths (its stiffer start shifts the
-#:   whole stress–strain curve), 15–40 % in cycles (near-elastic loops instead of ratcheting) — so a vw run without it
-#:   is always warned: the choice stays the user's (--igs, vw+igs), but it is never silent. T_g's dynamics change
-#:   the path by 1e-6 (the vw-fitted sets) to 0.7 % (the seed-elastic sets, undrained) at laboratory rates: below it.
+#: * standard effects, 1 %: about the scatter of repeated laboratory element tests. T_g's dynamics change the path
+#:   by 1e-6 (the vw-fitted sets) to 0.7 % (the seed-elastic sets, undrained) at laboratory rates: below it.
+#:   (Intergranular strain would change vw's path by 11–15 % on monotonic paths and 15–40 % in cycles, but it is a
+#:   variant, not an effect left out: VARIANTS; no allowance.)
 #: * viscosity, 0.1 %: the viscous stress is not fed back at all, so anything visible is a warning.
 #: * the [unverified] extensions, 10 %: alternative laws of unverified provenance rather than missing physics
 #:   (ext_density_B changes the path by 4–7 % on the sands' sets); reported, and warned only beyond that.
-_ALLOW = {"igs": 1e-2, "tg_dynamic": 1e-2, "tg_stationary": 1e-2, "jaumann": 1e-2, "convective": 1e-2,
+_ALLOW = {"tg_dynamic": 1e-2, "tg_stationary": 1e-2, "jaumann": 1e-2, "convective": 1e-2,
           "relaxation": 1e-2, "density": 1e-2, "lowp": 1e-2, "viscosity": 1e-3, "ext_density_B": 0.1,
           "ext_alpha1": 0.1}
 
@@ -113,7 +123,8 @@ _add(Scene("yield", "limit surfaces and the flow direction on them", on=QUASISTA
 _add(Scene("rates", "the rate forms side by side: probes of H:D + Λ|D| at a fixed state", on=QUASISTATIC,
            why=dict(WHY, relaxation="GSH's rate form H:D + Λ|D|_ε is that of stationary T_g, with the effects the "
                                     "lab tests run", base="the hypoplastic equation L:D + N|D| at the state")))
-_add(Scene("run", "a user path from a TOML file with spin: the models' default effects", why=WHY,
+_add(Scene("run", "a user path from a TOML file with spin: the models' default effects",
+           why=dict(WHY, jaumann="the path spins the material: the Jaumann terms W·σ − σ·W turn the stress with it"),
            allowance=dict(_ALLOW)))
 _add(Scene("run-coaxial", "a user path from a TOML file without spin: no Jaumann terms (they vanish exactly)",
            off=frozenset({"jaumann"}), why=WHY, allowance=dict(_ALLOW)))
@@ -140,20 +151,20 @@ def allowance(scene: str | None, effect: str) -> float:
 
 
 def scenes_table() -> str:
-    """Text for ``gshlab scenes``: each scene, the effects it switches on per model, and why."""
+    """Text for ``gshlab scenes``: each scene and the effects it switches on and off per model; then, once, why each
+    effect is on or off (an effect's first reason holds in every scene not named beside another one); then the model
+    variants, which no scene switches on."""
     from .models.registry import MODELS
 
+    models = {name: cls for name, cls in MODELS.items() if cls.effects}
     lines = []
     for sc in SCENES.values():
         lines.append(f"{sc.name}: {sc.description}")
-        for model, cls in MODELS.items():
-            if not cls.effects:
-                continue
+        for model, cls in models.items():
             chosen = sc.effects_for(cls)
-            on = list(cls.resolve_effects(chosen)) if chosen is not None else list(cls.resolve_effects(None))
-            on = [e for e in cls.effect_names() if e in on]
-            off = [e for e in cls.effect_names() if e not in on]
-            lines.append(f"  {model:>9}  on: {', '.join(on) or '-'}")
+            on = cls.resolve_effects(chosen)
+            off = [e for e in cls.effect_names() if e not in on and e not in VARIANTS]
+            lines.append(f"  {model:>9}  on: {', '.join(e for e in cls.effect_names() if e in on) or '-'}")
             lines.append(f"  {'':>9}  off: {', '.join(off) or '-'}")
             allow = [(k, v) for k, v in sc.allowance.items() if k in off]
             if allow:
@@ -161,12 +172,36 @@ def scenes_table() -> str:
                              + ", ".join(f"{k} {v:g}" for k, v in allow))
         if sc.on is None and not sc.off:
             lines.append("  every model: its default effects")
-        effects = dict.fromkeys(e for c in MODELS.values() for e in c.effect_names())
-        lines.append("  why:")
-        lines.extend(f"  {e:>13}: {sc.why[e]}" for e in effects if e in sc.why)
+        own = [e for e, text in sc.why.items() if WHY.get(e) != text]
+        lines.append(f"  why: below{f', with its own reasons for {_and(own)}' if own else ''}")
         lines.append("")
+    lines.append("why (an effect's first reason holds in every scene not named under it):")
+    for eff in dict.fromkeys(e for c in models.values() for e in c.effect_names()):
+        reasons: dict[str, list[str]] = {}  # reason -> the scenes that give it, the common reason first
+        for sc in SCENES.values():
+            if eff in sc.why:
+                reasons.setdefault(sc.why[eff], []).append(sc.name)
+        for k, (text, where) in enumerate(sorted(reasons.items(), key=lambda r: r[0] != WHY.get(eff))):
+            lines.extend(_wrapped(f"{eff:>13}: " if k == 0 else f"{'':>13}  in {', '.join(where)}: ", text))
+    variants = [f"{model}+{eff}" for model, cls in models.items() for eff in cls.effect_names() if eff in VARIANTS]
+    lines.append("")
+    lines.append("model variants (no scene and no --effects all switches them on; run one by name, "
+                 f"--model {variants[0]}):" if variants else "model variants: none")
+    for v in variants:
+        lines.extend(_wrapped(f"{v:>13}: ", VARIANTS[v.split("+")[-1]]))
     return "\n".join(lines).rstrip()
 
+
+def _and(names: list[str]) -> str:
+    return ", ".join(names[:-1]) + " and " + names[-1] if len(names) > 1 else names[0]
+
+
+def _wrapped(head: str, text: str, width: int = 118) -> list[str]:
+    """``head`` + ``text`` wrapped to ``width`` columns, continuation lines indented under the text of the first."""
+    import textwrap
+
+    first, *rest = textwrap.wrap(head + text, width, subsequent_indent=" " * 15)
+    return ["  " + first, *("  " + r for r in rest)]
 
 
 #: the standard test of each scene for the saving table: (lab test, keyword arguments)

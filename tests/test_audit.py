@@ -46,9 +46,10 @@ def test_every_estimate_is_within_a_factor_3_of_the_rerun(case):
 
 
 def test_the_issue_s_cases_are_now_informative():
-    """The quick start's vw: igs changes the path by 0.12-0.15 (the rerun) and the estimate says so, not 4.66."""
+    """The quick start's vw: the variant vw+igs changes the path by 0.12-0.15 (its run) and the estimate says so, not
+    4.66; it is a variant's note (kind "variant"), not an effect left out."""
     r = {x["effect"]: x for x in effect_rows("vw", "triaxial", dict(K, model="vw"))}["igs"]
-    assert 0.1 < r["rerun"] < 0.2 and 0.05 < r["estimate"] < 0.45
+    assert r["kind"] == "variant" and 0.1 < r["rerun"] < 0.2 and 0.05 < r["estimate"] < 0.45
     r = {x["effect"]: x for x in effect_rows("gsh", "cyclic", dict(K, model="gsh", amplitude=3e-5,
                                                                  drained=True))}["tg_dynamic"]
     assert 1e-3 < r["rerun"] < 1e-2 and r["rerun"] / 3 < r["estimate"] < 3 * r["rerun"]
@@ -107,32 +108,67 @@ def test_the_json_records_the_audit_and_its_cost(cli, tmp_path):
     for run in meta["runs"]:
         assert set(run["dropped"]) and run["audit_seconds"] > 0.0
         assert 0 < run["audit_rhs_evals"] <= run["rhs_evals"], run["model"]
-    assert meta["dropped"]["vw"]["igs"] > 0.01
+    assert "igs" not in meta["dropped"]["vw"] and meta["variant_changes"]["vw"]["vw+igs"] > 0.01
+    assert set(meta["variant_changes"]) == {"vw"}  # GSH has no variant effect
+
+
+def test_the_quick_start_prints_no_warning_and_vw_igs_is_a_variant_not_a_left_out_effect(cli, tmp_path, capsys):
+    """The lead's decision (issue #26): vw is what the user asked for, vw+igs a model variant. The README's first
+    command prints its summary and no warning; the audit's estimate of what vw+igs would change is a note — in the
+    JSON's variant_changes (not dropped), on stderr only with --verbose, one line, no advice — and vw+igs itself
+    (or --igs) runs intergranular strain and has no such note; --effects all of vw does not include it."""
+    code, out, err = cli("triaxial", "--model", "gsh,vw", "--material", "karlsruhe", "--csv", tmp_path / "t.csv",
+                         "--plot", tmp_path / "t.png", "--json", tmp_path / "t.json")
+    assert code == 0 and "warning" not in err and "note" not in err and "igs" not in err, err
+    meta = json.loads((tmp_path / "t.json").read_text())
+    assert not meta["warnings"] and meta["effects"]["vw"] == ["base", "density"]
+    assert "igs" not in meta["dropped"]["vw"] and 0.05 < meta["variant_changes"]["vw"]["vw+igs"] < 0.45
+    code, out, err = cli("triaxial", "--model", "gsh,vw", "--material", "karlsruhe", "--csv", tmp_path / "t.csv",
+                         "--verbose")
+    notes = [line for line in err.splitlines() if "note:" in line]
+    assert code == 0 and "warning" not in err and len(notes) == 1, err
+    assert notes[0].startswith("gshlab: note: vw: the model variant vw+igs (intergranular strain) would change this "
+                               "stress path by about 0.")
+    assert not any(word in notes[0] for word in ("rerun", "pass ", "set ", "--igs", "accepted"))  # no advice
+
+    for options in (["--igs"], ["--model", "vw+igs"]):
+        args = ["--model", "vw", *options] if options == ["--igs"] else options
+        code, out, err = cli("triaxial", *args, "--json", tmp_path / "i.json", "--csv", tmp_path / "i.csv",
+                             "--verbose")
+        meta = json.loads((tmp_path / "i.json").read_text())
+        assert code == 0 and "note:" not in err and "variant_changes" not in meta["runs"][0]
+        assert "igs" in next(iter(meta["effects"].values()))
+    full = gshlab.triaxial(model="vw", effects="all", axial_strain=0.02).attrs["gshlab"]
+    assert "igs" not in full["effects"]["vw"] and "igs" not in full["dropped"]["vw"]
+    gshlab.triaxial(model="vw", axial_strain=0.02)
+    err = capsys.readouterr().err
+    assert "warning" not in err and "note" not in err  # Python: neither
 
 
 def test_a_warning_s_advice_works_where_it_is_read(cli, tmp_path, capsys):
-    """The vw run leaves out intergranular strain (about 0.15 of the path, more than the scene's 1 %): the CLI
-    names the option, Python the keyword, a run file its key; each of them then runs, and then without that warning."""
-    code, out, err = cli("triaxial", "--model", "vw", "--csv", tmp_path / "a.csv")
-    assert code == 0 and "leaving out 'igs'" in err and "rerun with --igs (or --model vw+igs)" in err
-    code, out, err = cli("triaxial", "--model", "vw", "--igs", "--csv", tmp_path / "b.csv")
-    assert code == 0 and "leaving out 'igs'" not in err
+    """GSH on its default material (ham-river) leaves out the labelled extension ext_density_B, which changes the
+    path by about 0.29 over the rows the run with it has (more than the 10 % the scenes accept for it): the CLI names
+    the option, Python the keyword, a run file its key; each of them then runs, and without that warning."""
+    code, out, err = cli("triaxial", "--model", "gsh", "--csv", tmp_path / "a.csv")
+    assert code == 0 and "leaving out 'ext_density_B'" in err and "rerun with --effects auto,ext_density_B" in err
+    code, out, err = cli("triaxial", "--model", "gsh", "--effects", "auto,ext_density_B", "--csv", tmp_path / "b.csv")
+    assert code == 0 and "leaving out" not in err
 
-    df = gshlab.triaxial(model="vw")
+    df = gshlab.triaxial(model="gsh")
     err = capsys.readouterr().err
-    assert 'pass igs=True (or model="vw+igs")' in err and "--igs" not in err
-    assert any("igs=True" in w for w in df.attrs["gshlab"]["warnings"])
-    gshlab.triaxial(model="vw", igs=True)
-    assert "leaving out 'igs'" not in capsys.readouterr().err
+    assert 'pass effects="auto,ext_density_B"' in err and "--effects" not in err
+    assert any('effects="auto,ext_density_B"' in w for w in df.attrs["gshlab"]["warnings"])
+    gshlab.triaxial(model="gsh", effects="auto,ext_density_B")
+    assert "leaving out" not in capsys.readouterr().err
 
     f = tmp_path / "p.toml"
-    f.write_text('model = "vw"\nmaterial = "karlsruhe"\n[[segment]]\neps_a = {by = 0.05}\nsig_r = "hold"\n')
+    f.write_text('model = "gsh"\n[[segment]]\neps_a = {by = 0.2}\nsig_r = "hold"\n')
     code, out, err = cli("run", f, "--csv", tmp_path / "c.csv")
-    assert code == 0 and "set igs = true in the run file" in err
-    f.write_text('model = "vw"\nmaterial = "karlsruhe"\nigs = true\n[[segment]]\neps_a = {by = 0.05}\n'
-                 'sig_r = "hold"\n')
+    assert code == 0 and ('set effects = "auto,ext_density_B" in the run file (or rerun with --effects '
+                          'auto,ext_density_B)') in err
+    f.write_text('model = "gsh"\neffects = "auto,ext_density_B"\n[[segment]]\neps_a = {by = 0.2}\nsig_r = "hold"\n')
     code, out, err = cli("run", f, "--csv", tmp_path / "d.csv")
-    assert code == 0 and "leaving out 'igs'" not in err
+    assert code == 0 and "leaving out" not in err
 
 
 def test_an_effect_switched_off_by_the_user_is_reported_not_warned(cli, tmp_path):

@@ -125,8 +125,15 @@ def test_every_scene_names_existing_effects():
 
 
 def test_scenes_command(cli):
+    """Every scene, its effects per model, and each reason once (it repeated the same block of reasons for every
+    scene: 294 lines); igs is no scene's left-out effect but vw's variant vw+igs."""
     code, out, err = cli("scenes")
-    assert code == 0 and "triaxial-drained" in out and "why:" in out
+    assert code == 0 and "triaxial-drained" in out and "why" in out
+    lines = out.splitlines()
+    assert len(lines) < 200 and sum(line.lstrip().startswith("tg_stationary:") for line in lines) == 1
+    assert sum(line.startswith("  why: below") for line in lines) == len(SCENES)
+    assert not any("igs" in line for line in lines if line.lstrip().startswith(("on:", "off:", "vw  on:", "accepted")))
+    assert "         vw+igs: intergranular strain" in out
 
 
 @pytest.mark.parametrize("test,kw", [
@@ -170,13 +177,16 @@ def test_run_scene_switches_the_jaumann_terms_by_the_path_and_reports_a_user_cho
     assert 1 / 3 <= meta["dropped"]["vw"]["jaumann"] / rerun <= 3
 
 
-def test_cyclic_without_igs_is_flagged_by_the_audit():
+def test_cyclic_vw_notes_what_its_variant_vw_igs_would_change_without_a_warning():
+    """Small cycles are where intergranular strain matters most (near-elastic loops instead of ratcheting): the
+    audit says how much vw+igs would change the path (variant_changes; within bounds of the run of vw+igs:
+    test_every_scene_s_audit_is_within_bounds_of_the_rerun...), and warns about nothing: vw is what was asked for."""
     df = gshlab.cyclic(model="vw", cycles=2, amplitude=1e-4)
     meta = df.attrs["gshlab"]
-    assert meta["dropped"]["vw"]["igs"] > 0.1
-    assert any("igs=True" in w for w in meta["warnings"])  # spelled for Python (the CLI's is --igs: test_audit.py)
+    assert meta["variant_changes"]["vw"]["vw+igs"] > 0.1 and "igs" not in meta["dropped"]["vw"]
+    assert not meta["warnings"]
     df = gshlab.cyclic(model="vw", igs=True, cycles=2, amplitude=1e-4)
-    assert "igs" not in df.attrs["gshlab"]["dropped"]["vw"]
+    assert "igs" not in df.attrs["gshlab"]["dropped"]["vw"] and not df.attrs["gshlab"]["variant_changes"]
 
 
 def test_json_of_a_cyclic_run_holds_per_cycle_metrics(cli, tmp_path):

@@ -83,7 +83,13 @@ def finish(test, run, outputs, settings: dict | None = None) -> int:
         written = [str(outputs.target(k, True)) for k in outputs.paths if outputs.paths[k] != "-"]
         click.echo(f"gshlab: partial results saved{(' to ' + ', '.join(written)) if written else ''}", err=True)
     to_err = outputs.stdout_taken
-    click.echo(summary(test, run, df, bool(settings.get("verbose"))), err=to_err)
+    verbose = bool(settings.get("verbose"))
+    click.echo(summary(test, run, df, verbose), err=to_err)
+    if verbose:  # what a model variant would change: information, not a warning (docs/effects.md)
+        from ..tests_lab.common import variant_notes
+
+        for note in (n for r in run.results for n in variant_notes(r)):
+            click.echo(f"gshlab: note: {note}", err=True)
     if "metrics" in tables:
         from ..tests_lab.units import printed_comparison
 

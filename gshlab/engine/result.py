@@ -90,6 +90,11 @@ class Result:
     dropped: dict = field(default_factory=dict)  # effect -> estimated largest relative contribution (audit)
     #: effect -> the rows its estimate covers, where fewer than the run's (the run with it would have stopped there)
     dropped_rows: dict = field(default_factory=dict)
+    #: model variant (``vw+igs``) -> the estimated relative change of the stress path were the variant run instead
+    #: (the audit's measure of ``dropped``; a note, not an effect left out: gshlab.scenes.VARIANTS)
+    variant_changes: dict = field(default_factory=dict)
+    #: variant -> the rows its estimate covers, where fewer than the run's (as ``dropped_rows``)
+    variant_rows: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     #: (S, E, ẋ, spin) of each segment's control as solved (gshlab.engine.driver.stacked_controls)
     controls: tuple | None = None
@@ -151,6 +156,10 @@ class Result:
             d["dropped"] = dict(self.dropped)
         if self.dropped_rows:
             d["dropped_rows"] = dict(self.dropped_rows)
+        if self.variant_changes:
+            d["variant_changes"] = dict(self.variant_changes)
+        if self.variant_rows:
+            d["variant_rows"] = dict(self.variant_rows)
         if self.stopped is not None:
             d["stopped"] = self.stopped.as_dict()
         return d

@@ -2,10 +2,11 @@
 
 For each lab scene's standard test (:data:`gshlab.scenes.SCENE_RUNS`) and each model: the run as the scene makes it
 (``effects="auto"``), audited; for every effect it left out, the **rerun** with that effect switched on as a user
-would ask for it (``igs=True`` for intergranular strain, else ``effects="auto,NAME"``), and its **relative
-contribution** as SPEC defines it (:func:`path_change`) against the audit's **estimate**; and the run with every
-effect on (``effects="all"``), for what the scene's choice saves: its seconds and right-hand sides against those of
-auto plus the audit.
+would ask for it (``effects="auto,NAME"``), and for every model variant the audit sized (``vw+igs``:
+``variant_changes``), the run of that variant (``model="vw+igs"``); each rerun's **relative contribution**
+(:func:`path_change`, docs/effects.md) against the audit's **estimate** (column ``kind``: ``dropped`` or
+``variant``); and the run with every effect on (``effects="all"``), for what the scene's choice saves: its seconds
+and right-hand sides against those of auto plus the audit.
 
 An estimate is **within bounds** where it is within a factor 3 of the rerun value (rerun above 1e-3) or below 3e-3
 (rerun at most 1e-3). The viscous stress is never fed back, so no rerun exists for ``viscosity``, and a test may
@@ -22,7 +23,7 @@ import numpy as np
 #: the bounds an estimate must keep (module docstring)
 FACTOR, FLOOR, SMALL = 3.0, 1e-3, 3e-3
 
-COLUMNS = ["scene", "model", "effect", "estimate", "rerun", "ratio", "within_bounds", "seconds_auto", "audit_seconds",
+COLUMNS = ["scene", "model", "effect", "kind", "estimate", "rerun", "ratio", "within_bounds", "seconds_auto", "audit_seconds",
            "rhs_auto", "audit_rhs", "seconds_all", "rhs_all", "effects_auto", "effects_all"]
 
 
@@ -48,10 +49,13 @@ def within_bounds(estimate: float, rerun: float | None) -> bool | None:
 
 
 def rerun_options(model, effects, effect) -> dict:
-    """The options that switch ``effect`` on as a user would: ``igs=True``; else ``effects`` with it added
-    (``auto,NAME``; an explicit list: the model's effects with NAME on, :meth:`Model.effects_with`)."""
-    if effect == "igs":
-        return {"igs": True}
+    """The options that switch ``effect`` on as a user would: a model variant's effect by the variant's name
+    (``model="vw+igs"``); else ``effects`` with it added (``auto,NAME``; an explicit list: the model's effects with
+    NAME on, :meth:`Model.effects_with`)."""
+    from ..scenes import VARIANTS
+
+    if effect in VARIANTS:
+        return {"model": f"{model.label}+{effect}"}
     if not effects or effects == "auto":
         return {"effects": f"auto,{effect}"}
     return {"effects": ",".join(sorted(model.effects_with(effect)))}
@@ -73,13 +77,15 @@ def _run_fields(label: str, off) -> dict:
 
 
 def effect_rows(label: str, test: str, options: dict, off=None) -> list[dict]:
-    """One row per effect the run of ``test`` with ``options`` (``off``, made here unless given) left out:
-    estimate, rerun, ratio, within bounds, and the run's seconds and audit seconds."""
+    """One row per effect the run of ``test`` with ``options`` (``off``, made here unless given) left out, and per
+    model variant the audit sized: estimate, rerun, ratio, within bounds, and the run's seconds and audit seconds."""
     from ..errors import InputError
 
     off = quiet_run(test, options) if off is None else off
     rows = []
-    for effect, est in off.dropped.items():
+    estimates = [(effect, "dropped", est) for effect, est in off.dropped.items()]
+    estimates += [(name.rsplit("+", 1)[1], "variant", est) for name, est in off.variant_changes.items()]
+    for effect, kind, est in estimates:
         rerun = None
         if effect != "viscosity":
             try:
@@ -87,7 +93,7 @@ def effect_rows(label: str, test: str, options: dict, off=None) -> list[dict]:
             except InputError:  # the test refuses the model with it (GSH with ext_alpha1 has no limit surface
                 on = None       # for DSS's default K0): no rerun to compare with
             rerun = None if on is None else path_change(off, on)
-        rows.append(dict(_run_fields(label, off), effect=effect, estimate=est, rerun=rerun,
+        rows.append(dict(_run_fields(label, off), effect=effect, kind=kind, estimate=est, rerun=rerun,
                          ratio=est / rerun if rerun else None, within_bounds=within_bounds(est, rerun)))
     return rows
 
@@ -121,8 +127,9 @@ def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "
             if model in MATERIALS[material].params:
                 opts["material"] = material
             off = quiet_run(test, opts)
-            mine = effect_rows(scene, test, opts, off) or [dict(_run_fields(scene, off), effect="", estimate=None,
-                                                                rerun=None, ratio=None, within_bounds=None)]
+            mine = effect_rows(scene, test, opts, off) or [dict(_run_fields(scene, off), effect="", kind="",
+                                                                estimate=None, rerun=None, ratio=None,
+                                                                within_bounds=None)]
             full = quiet_run(test, dict(opts, effects="all"))
             cost = {"seconds_all": full.stats.seconds, "rhs_all": full.stats.rhs_evals,
                     "effects_all": ",".join(sorted(full.model.effects_on))}
@@ -138,8 +145,8 @@ def audit_table(models=("gsh", "vw", "kolymbas"), scenes=None, material: str = "
                 worst = [x for x in mine if x["within_bounds"] is False]
                 log(f"  {scene}/{r['model']}: auto {r['seconds_auto'] * 1e3:.2f} ms + audit "
                     f"{r['audit_seconds'] * 1e3:.2f} ms against all {r['seconds_all'] * 1e3:.2f} ms; "
-                    + ", ".join(f"{x['effect']} {x['estimate']:.1e}/{x['rerun']:.1e}" for x in mine
-                                if x["rerun"] is not None)
+                    + ", ".join(f"{'+' * (x['kind'] == 'variant')}{x['effect']} {x['estimate']:.1e}/{x['rerun']:.1e}"
+                                for x in mine if x["rerun"] is not None)
                     + (f"  OUT OF BOUNDS: {', '.join(x['effect'] for x in worst)}" if worst else ""))
     return pd.DataFrame(rows, columns=COLUMNS)
 

@@ -379,6 +379,7 @@ class LabRun:
             "integrator": rs[0].integrator if rs else None,
             "effects": {r.model.label: sorted(r.model.effects_on) for r in rs},
             "dropped": {r.model.label: dict(r.dropped) for r in rs},
+            "variant_changes": {r.model.label: dict(r.variant_changes) for r in rs if r.variant_changes},
             "scene": self.scene,
             "columns_left_out": self.columns_left_out(),
             "warnings": [w for r in rs for w in r.warnings],
@@ -486,13 +487,15 @@ def audit_disabled():
 
 def audit(res, scene: str | None, auto: bool = True, values: dict | None = None) -> None:
     """Fill ``res.dropped`` with an estimate of what each left-out effect would have contributed (the relative
-    change of the stress path a rerun with it would show: SPEC, docs/effects.md), its cost in
-    ``res.stats.audit_seconds``; with ``auto`` (the scene chose the effects) warn where one exceeds
-    max(tol, the scene's allowance), with advice spelled for where the run came from (``values["_source"]``)."""
+    change of the stress path a rerun with it would show: docs/effects.md), its cost in ``res.stats.audit_seconds``;
+    with ``auto`` (the scene chose the effects) warn where one exceeds max(tol, the scene's allowance), with advice
+    spelled for where the run came from (``values["_source"]``). An effect that makes a model variant
+    (:data:`gshlab.scenes.VARIANTS`: ``vw+igs``) is not left out: its estimate goes to ``res.variant_changes``,
+    under the variant's name, and is never warned about (:func:`variant_notes` says it in words)."""
     import sys
 
     from ..engine.audit import COUNTERS, RHS, audit_plans, relative_contributions
-    from ..scenes import allowance
+    from ..scenes import VARIANTS, allowance
 
     tic, loading = time.perf_counter(), res.stats.compile_seconds
     model = res.model
@@ -510,8 +513,11 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
         counts = np.zeros(COUNTERS)
         dropped.update(relative_contributions(res, n, plans, counts, rows))
         res.stats.audit_rhs_evals = int(counts[RHS])
-    res.dropped = {eff: dropped[eff] for eff in plans.off if eff in dropped}
-    res.dropped_rows = rows
+    res.dropped = {eff: dropped[eff] for eff in plans.off if eff in dropped and eff not in VARIANTS}
+    res.dropped_rows = {eff: k for eff, k in rows.items() if eff not in VARIANTS}
+    variant = {eff: f"{model.label}+{eff}" for eff in plans.off if eff in dropped and eff in VARIANTS}
+    res.variant_changes = {name: dropped[eff] for eff, name in variant.items()}
+    res.variant_rows = {name: rows[eff] for eff, name in variant.items() if eff in rows}
     res.stats.audit_seconds = time.perf_counter() - tic - (res.stats.compile_seconds - loading)
     if not auto:
         return  # the user chose the effects: report what was left out, do not warn
@@ -524,16 +530,30 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
             res.warnings.append(
                 f"{model.label}: leaving out '{eff}' changes the stress path by about {v:.2g} (relative){over}, more "
                 f"than the {limit:.2g} accepted here; "
-                f"{rerun_hint(eff, values.get('_source', 'api'), scene, model.label, values)}")
+                f"{rerun_hint(eff, values.get('_source', 'api'), scene, values)}")
             print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
 
 
-def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model: str = "",
-               options: dict | None = None) -> str:
+def variant_notes(res) -> list[str]:
+    """One line per model variant the audit sized (``res.variant_changes``): what running it instead would change —
+    information about another model, not a judgement of this run (``--verbose`` prints them as ``note:`` lines)."""
+    from ..scenes import VARIANTS
+
+    out = []
+    for name, v in res.variant_changes.items():
+        what = VARIANTS[name.rsplit("+", 1)[1]].split(" (")[0].split(":")[0]
+        rows = res.variant_rows.get(name)
+        over = f" over its first {rows} rows" if rows is not None else ""
+        out.append(f"{res.model.label}: the model variant {name} ({what}) would change this stress path by about "
+                   f"{v:.2g} (relative, estimated{over})")
+    return out
+
+
+def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, options: dict | None = None) -> str:
     """How to include a left-out effect, spelled for where the run came from: ``source`` "cli" (command-line
     options), "api" (keyword arguments) or "toml" (a run file's keys); in a ``gshlab run`` scene the run file's key
-    comes first. ``model``: the model as written (vw: ``vw+igs`` also works); ``options``: the run's option values
-    (the effects already asked for are kept; viscosity names the rate options the test has)."""
+    comes first. ``options``: the run's option values (the effects already asked for are kept; viscosity names the
+    rate options the test has)."""
     options = options or {}
     run_file = scene in ("run", "run-coaxial")
     if effect == "viscosity":
@@ -543,20 +563,13 @@ def rerun_hint(effect: str, source: str = "cli", scene: str | None = None, model
             how = "a smaller " + (" or ".join(spelled(k, source) for k in ("rate", "stress_rate") if k in options)
                                   or "loading rate")
         return f"load more slowly ({how}): the viscous stress is not fed back in this version"
-    if effect == "igs":
-        spec = f"{model}+igs" if model and "+" not in model else ""
-        keys = {"cli": "--igs" + (f" (or --model {spec})" if spec else ""),
-                "api": "igs=True" + (f' (or model="{spec}")' if spec else ""),
-                "toml": "igs = true"}
-    else:
-        given = options.get("effects")
-        items = [given] if isinstance(given, str) else list(given or ["auto"])
-        chosen = ",".join(dict.fromkeys([*(x.strip() for i in items for x in str(i).split(",") if x.strip()),
-                                         effect]))
-        keys = {"cli": f"--effects {chosen}", "api": f'effects="{chosen}"', "toml": f'effects = "{chosen}"'}
+    given = options.get("effects")
+    items = [given] if isinstance(given, str) else list(given or ["auto"])
+    chosen = ",".join(dict.fromkeys([*(x.strip() for i in items for x in str(i).split(",") if x.strip()), effect]))
+    keys = {"cli": f"--effects {chosen}", "api": f'effects="{chosen}"', "toml": f'effects = "{chosen}"'}
     if run_file:
         also = {"cli": "rerun with ", "api": "pass "}.get(source)
-        return f"set {keys['toml']} in the run file" + (f" (or {also}{keys[source].split(' (')[0]})" if also else "")
+        return f"set {keys['toml']} in the run file" + (f" (or {also}{keys[source]})" if also else "")
     return {"cli": "rerun with ", "api": "pass "}.get(source, "set ") + keys.get(source, keys["cli"])
 
 

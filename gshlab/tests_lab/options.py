@@ -461,7 +461,8 @@ STRESS_RATE = Option("stress_rate", "float", 0.1, "stress rate", unit="kPa/s", l
 CSV = Option("csv", "path", None, "write the table here (- = stdout)", metavar="PATH", output=True)
 PLOT = Option("plot", "path", None, "write the figure here (PNG; PDF or SVG by suffix)", metavar="PATH", output=True)
 JSON = Option("json", "path", None, "write the run metadata here (- = stdout)", metavar="PATH", output=True)
-VERBOSE = Option("verbose", "bool", False, "print cost and error estimate per model", flag="--verbose", output=True)
+VERBOSE = Option("verbose", "bool", False, "print cost and error estimate per model, and what a model variant "
+                 "(vw+igs) would change", flag="--verbose", output=True)
 
 MODEL_OPTIONS = (MODEL, MATERIAL, PARAMS, IGS, H0, EFFECTS)
 START_OPTIONS = (P0, SIGMA0, E0)
