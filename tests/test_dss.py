@@ -236,6 +236,30 @@ def test_cli_cyclic_dss_summary_table_and_json(cli, tmp_path):
     assert meta["options"]["csr"] == 0.15 and meta["options"]["tau_amplitude"] == pytest.approx(15.0)
 
 
+def test_a_criterion_not_reached_is_said_so_null_in_the_json_and_strains_are_in_percent(cli, tmp_path):
+    """Issue #26's newcomer: the summary printed "at γ 0.001291" where terminal strains are in %, "not liquefied …
+    [stopped: stability]" for GSH at r_u 0.9 (which the README calls static liquefaction) and "in to
+    +tau_amplitude"; N_liq = 0 stood for "not reached". Now: γ in %, "N_liq not reached in 4 cycles" (the cyclic
+    criteria; the stop is named apart), null in the JSON, left out of the comparison table with the reason, and the
+    limit message names the phase ("in shearing to +tau_amplitude")."""
+    args = ("dss", "--undrained", "--cyclic", "--csr", "0.1", "--cycles", "30", "--model", "gsh", "--material",
+            "karlsruhe", "--e0", "0.85")
+    code, out, err = cli(*args, "--json", tmp_path / "g.json", "--csv", tmp_path / "g.csv")
+    meta = json.loads((tmp_path / "g.json").read_text())
+    (liq,) = meta["liquefaction"]
+    assert code == 0 and meta["stopped"]["reason"] == "stability" and not liq["liquefied"]
+    n = liq["cycles_done"]
+    assert liq["N_liq"] is None and liq["N_liq_gamma"] is None and liq["N_liq_ru"] is None and 1 <= n < 30
+    assert f"N_liq not reached in {n} cycles (γ_DA ≥ 3.75 % not reached; r_u ≥ 0.95 not reached" in out
+    assert "not liquefied" not in out and "[stopped: stability]" in out
+    assert "reached the limit 'stability' in shearing to +tau_amplitude" in err and " in to " not in err
+    gamma = pd.read_csv(tmp_path / "g.csv").gamma.to_numpy()
+    peak = gamma[np.argmax(np.abs(pd.read_csv(tmp_path / "g.csv").tau.to_numpy()))]
+    assert f"at γ {100 * peak:.4g} %" in out
+    code, out, err = cli("compare", *args)
+    assert code == 0 and f"gsh: no N_liq (not reached in the {n} cycles run)" in out
+
+
 @pytest.mark.parametrize("args", [
     ("--p0", "100", "--sigma-v", "50"), ("--p0", "100", "--k0", "0.5"), ("--cycles", "3"), ("--csr", "0.1"),
     ("--cyclic",), ("--cyclic", "--csr", "0.1", "--tau-amplitude", "5"),

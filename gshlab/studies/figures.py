@@ -213,7 +213,7 @@ def sweep_figure(test: str, long, summary, axes: list, metadata: dict | None = N
                        label=name if len(groups) <= 12 else None, **st)
         hl = {"q_max": "peak deviator stress q_max [kPa]", "e_end": "void ratio at the end e [-]",
               "p_end": "mean effective stress at the end p [kPa]", "tau_max": "peak shear stress τ_max [kPa]",
-              "N_liq": "cycles to liquefaction N_liq [-] (0: not liquefied)"}[head]
+              "N_liq": "cycles to liquefaction N_liq [-] (0: not reached)"}[head]
         ax[1].set(xlabel=key_label(key_x, test), ylabel=hl, title=f"{head} against {key_x}")
         if len(groups) <= 12:
             ax[1].legend(loc="best", fontsize=8)

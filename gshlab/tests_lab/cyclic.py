@@ -75,17 +75,21 @@ def cyclic_path(control="strain", drained=False, amplitude=1e-4, q_amplitude=Non
     side = Control("sig_r", "hold") if drained else Control("eps_v", "hold")
     if control == "strain":
         x = float(amplitude)
-        block = [Segment([Control("eps_a", "by", x), side], duration=x / rate, points=quarter, name="to +amplitude"),
+        block = [Segment([Control("eps_a", "by", x), side], duration=x / rate, points=quarter,
+                         name="loading to +amplitude"),
                  Segment([Control("eps_a", "by", -2 * x), side], duration=2 * x / rate, points=2 * quarter,
-                         name="to -amplitude"),
-                 Segment([Control("eps_a", "by", x), side], duration=x / rate, points=quarter, name="back to start")]
+                         name="loading to -amplitude"),
+                 Segment([Control("eps_a", "by", x), side], duration=x / rate, points=quarter,
+                         name="loading back to the start")]
     else:
         qa = float(q_amplitude)
         r = stress_rate
-        block = [Segment([Control("q", "to", qa), side], duration=qa / r, points=quarter, name="to +q_amplitude"),
+        block = [Segment([Control("q", "to", qa), side], duration=qa / r, points=quarter,
+                         name="loading to +q_amplitude"),
                  Segment([Control("q", "to", -qa), side], duration=2 * qa / r, points=2 * quarter,
-                         name="to -q_amplitude"),
-                 Segment([Control("q", "to", 0.0), side], duration=qa / r, points=quarter, name="back to q = 0")]
+                         name="loading to -q_amplitude"),
+                 Segment([Control("q", "to", 0.0), side], duration=qa / r, points=quarter,
+                         name="loading back to q = 0")]
     kind = "drained" if drained else "undrained"
     return Path(repeat(block, int(cycles)), name=f"{kind} {control}-controlled cycles")
 

@@ -184,9 +184,9 @@ def strain_cycles_path(drained=False, amplitude=1e-3, cycles=10, points_per_cycl
 
     n = max(1, int(points_per_cycle) // 4)
     a = float(amplitude)
-    block = [_strain_segment(drained, a, rate, n, "to +gamma_amplitude"),
-             _strain_segment(drained, -2.0 * a, rate, 2 * n, "to -gamma_amplitude"),
-             _strain_segment(drained, a, rate, n, "back to gamma = 0")]
+    block = [_strain_segment(drained, a, rate, n, "shearing to +gamma_amplitude"),
+             _strain_segment(drained, -2.0 * a, rate, 2 * n, "shearing to -gamma_amplitude"),
+             _strain_segment(drained, a, rate, n, "shearing back to gamma = 0")]
     return Path(repeat(block, int(cycles)), name=f"{'drained' if drained else 'undrained'} strain-controlled DSS "
                                                   "cycles")
 
@@ -198,8 +198,8 @@ def stress_cycles_path(drained=False, tau_amplitude=10.0, cycles=10, points_per_
 
     n = max(1, int(points_per_cycle) // 4)
     ta = float(tau_amplitude)
-    quarters = (("to +tau_amplitude", 0.0, ta, n), ("to -tau_amplitude", ta, -ta, 2 * n),
-                ("back to tau = 0", -ta, 0.0, n))
+    quarters = (("shearing to +tau_amplitude", 0.0, ta, n), ("shearing to -tau_amplitude", ta, -ta, 2 * n),
+                ("shearing back to tau = 0", -ta, 0.0, n))
     block = []
     for name, a, b, steps in quarters:
         levels = [a + (b - a) * j / steps for j in range(steps + 1)]
@@ -335,9 +335,15 @@ def _cycle_table(df, run=None):
 
 
 def _liquefaction_table(df, run=None):
+    """The JSON's ``liquefaction`` records: a criterion not reached in the cycles run has no cycle, null (the tables
+    of CSVs write 0 for it, a CSV holding no empty cells; ``liquefied`` says whether either was reached)."""
     from .metrics import liquefaction
 
-    return liquefaction(df)
+    table = liquefaction(df)
+    for col in ("N_liq", "N_liq_gamma", "N_liq_ru"):
+        if col in table:
+            table[col] = table[col].astype(object).where(table[col] > 0, None)
+    return table
 
 
 DSS = LabTest("dss", "Direct simple shear (vertical = axis 1, shear in the 1-2 plane, spin W_12 = γ̇/2): monotonic "
@@ -380,16 +386,16 @@ def summary_line(g) -> str:
     from .metrics import GAMMA_DA_LIQUEFIED, RU_LIQUEFIED, dss_headline
 
     h = dss_headline({c: g[c].to_numpy() for c in g.columns if g[c].dtype.kind in "fiub"})
-    line = (f"{g['model'].iloc[0]:>12}  |τ|_max {h['tau_max']:9.2f} kPa at γ {h['gamma_at_tau_max']:.4g}  "
+    line = (f"{g['model'].iloc[0]:>12}  |τ|_max {h['tau_max']:9.2f} kPa at γ {100 * h['gamma_at_tau_max']:.4g} %  "
             f"φ_mob,max {h['phi_mob_max_deg']:5.2f}°  σ_v_end {h['sig_v_end']:9.2f} kPa  e_end {h['e_end']:.4f}")
     if "N_liq" in h:
         def when(n):
-            return f"in cycle {n}" if n else "not met"
+            return f"in cycle {n}" if n else "not reached"
 
         crit = [f"γ_DA ≥ {100 * GAMMA_DA_LIQUEFIED:g} % {when(h['N_liq_gamma'])}"]
         if "N_liq_ru" in h:
-            crit.append(f"r_u ≥ {RU_LIQUEFIED:g} {when(h['N_liq_ru'])}")
+            crit.append(f"r_u ≥ {RU_LIQUEFIED:g} {when(h['N_liq_ru'])} (r_u_max {h['r_u_max']:.3g})")
         n = h["cycles_done"]
-        line += f"  N_liq {h['N_liq']}" if h["liquefied"] else f"  not liquefied in {n} cycle{'s' * (n != 1)}"
+        line += f"  N_liq {h['N_liq']}" if h["liquefied"] else f"  N_liq not reached in {n} cycle{'s' * (n != 1)}"
         line += f" ({'; '.join(crit)})"
     return line

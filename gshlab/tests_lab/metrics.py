@@ -267,7 +267,7 @@ def phi_mobilised(g) -> np.ndarray:
 
 def dss_headline(g: dict) -> dict:
     """Monotonic: the largest |τ| and γ there, the peak mobilised friction angle, end values; cyclic: also the cycles
-    to liquefaction (N_liq 0 = not liquefied in the cycles run; see :func:`liquefaction`)."""
+    to liquefaction (N_liq 0 = not reached in the cycles run; see :func:`liquefaction`)."""
     import pandas as pd
 
     tau, gamma = np.asarray(g["tau"]), np.asarray(g["gamma"])
@@ -336,8 +336,9 @@ def dss_cycle_metrics(df):
 
 def liquefaction(df, cycles=None):
     """Per model: the cycles run, the first cycle with γ_DA ≥ 3.75 % (N_liq_gamma), with r_u ≥ 0.95 (N_liq_ru,
-    undrained) and the first with either (N_liq); 0 where a criterion was not met in the cycles run (``liquefied``
-    says whether either was). ``cycles``: the table of :func:`dss_cycle_metrics` if already made."""
+    undrained) and the first with either (N_liq); 0 where a criterion was not reached in the cycles run (a CSV cell;
+    the JSON says null, the text "not reached"; ``liquefied`` says whether either was). ``cycles``: the table of
+    :func:`dss_cycle_metrics` if already made."""
     import pandas as pd
 
     m = dss_cycle_metrics(df) if cycles is None else cycles
@@ -384,7 +385,11 @@ def dss_numbers(g) -> tuple[dict, dict]:
             for name in ("G_sec_first", "G_sec_last", "damping_first", "damping_last"):
                 missing[name] = "no whole loop"
         out.update(complete_cycles=len(done), gamma_da_max=float(c["gamma_da"].max()),
-                   cycles_done=int(liq["cycles_done"]), N_liq=int(liq["N_liq"]))
+                   cycles_done=int(liq["cycles_done"]))
+        if liq["liquefied"]:
+            out["N_liq"] = int(liq["N_liq"])
+        else:
+            missing["N_liq"] = f"not reached in the {int(liq['cycles_done'])} cycles run"
     else:
         g_small = _secant_at(gamma, tau, SMALL_STRAIN)
         if g_small is None:

@@ -157,7 +157,7 @@ def comparison_cells(table) -> tuple[list, list, list]:
         by = {r.model: r for r in g.itertuples()}
         cells = [metric, unit] + [_number(f * by[m].value) if m in by else "—" for m in models]
         for m in models[1:]:
-            if m not in by:
+            if m not in by or by[m].reference == m:  # no value, or no model before it to differ from
                 cells.append("—")
                 continue
             d = f"{f * by[m].difference:+.3g}"
