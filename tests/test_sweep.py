@@ -214,7 +214,7 @@ def test_without_dask_the_scheduler_option_is_one_error_line(cli, monkeypatch):
 
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if dask.distributed were not installed
     code, _, err = cli("sweep", "triaxial", *ELASTIC, "-q", "--grid", "p0=50,100", "--scheduler", "local")
-    assert code == 2 and one_error_line(err) and "gshlab[dask]" in err
+    assert code == 2 and one_error_line(err) and 'pip install ".[dask]"' in err  # as the README installs it
 
 
 def test_parquet_output_needs_pyarrow(cli, tmp_path):

@@ -47,6 +47,22 @@ def test_the_python_signature_lists_the_declared_options_with_their_defaults():
         assert name in dir(gshlab), name
 
 
+def test_the_python_docstrings_speak_python():
+    """A switch's default is a Python value in Python (it said "default --drained"); the sweep names every test it
+    sweeps (it left out dss)."""
+    from gshlab.tests_lab.catalog import SWEEPABLE
+
+    for name in ("triaxial", "oedometer", "cyclic", "dss", "moduli", "yield_surface", "envelope", "run"):
+        doc = getattr(gshlab, name).__doc__
+        assert "default --" not in doc, name
+    def line(fn, name):
+        return next(x for x in fn.__doc__.splitlines() if x.strip().startswith(f"{name}:"))
+
+    assert line(gshlab.triaxial, "drained").endswith("default True")
+    assert line(gshlab.cyclic, "drained").endswith("default False")
+    assert all(f"'{t}'" in gshlab.sweep.__doc__ for t in SWEEPABLE)
+
+
 def test_yield_takes_p0_like_every_command(cli):
     for flag in ("--p0", "--p"):
         code, out, err = cli("yield", "--model", "vw", flag, "150", "--lode-angles", "3", "--csv", "-")

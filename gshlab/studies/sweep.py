@@ -44,7 +44,7 @@ OWN_OPTIONS = {o.name: o for o in (
     Option("seed", "int", 0, "seed of the random samples", low=0, high=2**63 - 1),
     Option("jobs", "int", None, "worker processes (default: the number of cores)", low=1, high=1024),
     Option("scheduler", "str", None, "run on Dask: tcp://HOST:PORT of a running scheduler, or 'local' for a "
-           "LocalCluster of --jobs workers (needs pip install 'gshlab[dask]')", metavar="ADDRESS"),
+           "LocalCluster of --jobs workers (needs Dask: pip install \".[dask]\" in gshlab's folder)", metavar="ADDRESS"),
     Option("batch", "int", None, "points per task (default: automatic, at most 250)", low=1, high=100_000),
     Option("progress", "bool", False, "a progress bar on stderr"),
     Option("audit", "bool", True, "estimate each run's left-out effects as a single run does (warnings in "
@@ -491,7 +491,8 @@ def execute_dask(batches, scheduler: str, jobs: int, progress) -> tuple[list, li
 
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise InputError("--scheduler needs Dask: pip install 'gshlab[dask]' (dask.distributed)") from None
+        raise InputError("--scheduler needs Dask (dask.distributed): pip install \".[dask]\" in gshlab's folder, as "
+                         "the README installs it, or pip install \"dask[distributed]\"") from None
     mine = worker_environment()
     cluster = None
     try:
@@ -724,7 +725,8 @@ def _jsonable_args(args: dict) -> dict:
 def sweep(test: str, grid: dict | list | None = None, random: dict | list | None = None, samples: int | None = None,
           seed: int = 0, jobs: int | None = 1, scheduler: str | None = None, batch: int | None = None,
           progress: bool = False, audit: bool = True, **options) -> SweepResult:
-    """Run ``test`` ('triaxial', 'oedometer', 'cyclic', 'envelope') over a grid; returns a :class:`SweepResult`.
+    """Run ``test`` ('triaxial', 'oedometer', 'cyclic', 'dss', 'envelope') over a grid; returns a
+    :class:`SweepResult`.
 
     ``grid``: ``{"p0": [50, 100], "hs": [1000, 5800]}`` or ``["p0=50,100", ...]``; ``random``: ``{"n": (0.2, 0.4)}``
     (``(low, high, "log")`` for log-uniform) or ``["n=0.2:0.4"]`` with ``samples``/``seed``. ``options`` are the test's

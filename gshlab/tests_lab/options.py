@@ -72,8 +72,9 @@ class Option:
     def cli(self) -> str:
         return "--" + self.name.replace("_", "-")
 
-    def help_text(self) -> str:
-        """The help line: what it is, its unit, its range and its default."""
+    def help_text(self, source: str = "cli") -> str:
+        """The help line: what it is, its unit, its range and its default (a switch's default spelled for ``source``:
+        ``--drained`` on the command line, ``True`` in Python)."""
         parts = [self.help.rstrip(".")]
         if self.unit and self.unit != "-":
             parts[0] += f" [{self.unit}]"
@@ -82,7 +83,7 @@ class Option:
             parts.append(f"range {rng}")
         if self.type == "bool" and "/" in self.flag and not self.output:
             on, off = self.flag.split("/")
-            parts.append(f"default {on if self.default else off}")
+            parts.append(f"default {(on if self.default else off) if source == 'cli' else self.default}")
         if self.default is not None and self.type != "bool" and not self.output:
             items = self.default if isinstance(self.default, tuple) else (self.default,)
             parts.append("default " + ",".join(f"{x:g}" if isinstance(x, float) else str(x) for x in items))
@@ -356,7 +357,7 @@ def api_function(test: LabTest, name: str | None = None, doc: str = "") -> Calla
     fn.__signature__ = inspect.Signature(params)
     fn.__name__ = fn.__qualname__ = name or test.name
     lines = [doc or test.summary, "", "Keyword arguments (units in brackets; None: see the text):"]
-    lines += [f"    {o.name}: {o.help_text()}" for o in test.inputs]
+    lines += [f"    {o.name}: {o.help_text('api')}" for o in test.inputs]
     lines += ["", "Returns a pandas.DataFrame (the CSV columns); run metadata in df.attrs['gshlab']."]
     fn.__doc__ = "\n".join(lines)
     fn.__module__ = "gshlab"
