@@ -11,6 +11,9 @@ from .materials import MATERIALS, get_material
 from .errors import InputError
 from .models.registry import MODELS
 
+#: the text view's width: a source of 1,700 characters is a wrapped paragraph
+WIDTH = 118
+
 
 def _param_meta(model: str):
     cls = MODELS.get(model)
@@ -57,6 +60,12 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
         data[0]["reproduction"] = {"note": REPRODUCTION_NOTE, **table}
     if as_json:
         return json.dumps(data, indent=2)
+    import textwrap
+
+    def wrapped(text: str, indent: str) -> list[str]:  # a long source reads as a paragraph, not one line
+        return textwrap.wrap(text, WIDTH, initial_indent=indent, subsequent_indent=" " * 11,
+                             break_on_hyphens=False, break_long_words=False)
+
     lines = []
     for entry in data:
         e0 = f"  (default e0 = {entry['e0']:g})" if entry["e0"] is not None else ""
@@ -65,7 +74,7 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
         if "void_ratio_range" in entry:
             blocks.append(("void-ratio range", entry["void_ratio_range"]))
         for mod, block in blocks:
-            lines.append(f"  [{mod}]  source: {block['source']}")
+            lines.extend(wrapped(block["source"], f"  [{mod}]  source: "))
             for k, p in block["params"].items():
                 unit = "" if p["unit"] in ("", "-") else f" {p['unit']}"
                 desc = f"  — {p['description']}" if p["description"] else ""
@@ -79,7 +88,7 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
         lines.append(f"What the GSH sets of {table['sand']} reproduce, next to vw at the same e0 = {table['e0']:g} "
                      f"(computed now, {table['seconds']:.1f} s; docs/materials.md):")
         lines += ["  " + row for row in reproduction_table(table).splitlines()]
-        lines.append(f"  ({REPRODUCTION_NOTE})")
+        lines.extend(wrapped(f"({REPRODUCTION_NOTE})", "  "))
     return "\n".join(lines).rstrip()
 
 

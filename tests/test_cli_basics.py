@@ -177,8 +177,11 @@ def test_materials_lists_values_units_and_sources(cli):
     code, out, err = cli("materials")
     assert code == 0
     assert "karlsruhe" in out and "phi_c" in out and "[pub]" in out
+    assert max(map(len, out.splitlines())) <= 120  # a source is a wrapped paragraph (GSH's was one 1,700-char line)
     code, out, err = cli("materials", "--json")
     data = json.loads(out)
+    gsh = next(d for d in data if d["name"] == "karlsruhe")["models"]["gsh"]["source"]
+    assert len(gsh) > 1000 and " ".join(gsh.split()) in " ".join(cli("materials", "karlsruhe")[1].split())
     names = {d["name"] for d in data}
     for n in ("karlsruhe", "hochstetten", "toyoura", "hostun", "karlsruhe-fine", "wu-dense-karlsruhe", "wu-02",
               "wu-05", "wu-06"):
