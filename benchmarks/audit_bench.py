@@ -10,8 +10,8 @@ with the effect switched on, and what the estimate cost.
 
 The relative contribution (SPEC, docs/effects.md) is max over the output rows of |σ_on − σ_off| / max |σ_off|
 (Frobenius norms of the full stress tensors), over the rows both runs have. The rerun is the same path with the
-effect switched on: ``--effects auto,NAME`` (the run of ``vw+igs`` for intergranular strain) for the lab tests, the bench
-model with the effect added for the bench scenes (gshlab.studies.bench.SCENES). A row passes when the estimate is
+effect switched on: ``--effects auto,NAME`` (the run of ``vw+igs`` for intergranular strain) for the lab tests, the
+bench model with the effect added for the bench scenes (gshlab.studies.bench.SCENES). A row passes when the estimate is
 within a factor 3 of the rerun where the rerun exceeds 1e-3, and below 3e-3 where it does not. The viscous stress is
 never fed back (no rerun exists): its rows report the estimate alone. ``audit_s`` is the audit of the whole run (all
 its left-out effects), ``run_s`` the run's own integration (``seconds``), both from the same runs: the medians
@@ -104,6 +104,7 @@ def lab_rows(name, test, model, options, repeat=1):
 def bench_rows(scenes=None, repeat=1):
     """Every bench scene and model: the run as the bench makes it, audited; the rerun with each left-out effect."""
     from gshlab.engine.driver import simulate
+    from gshlab.scenes import variant_effect
     from gshlab.studies.bench import SCENES
     from gshlab.tests_lab.common import audit, build_model
 
@@ -124,7 +125,7 @@ def bench_rows(scenes=None, repeat=1):
 
             off = audited()
             estimates = dict(off.dropped)  # and a model variant's (vw+igs) under its effect's name
-            estimates.update({name.rsplit("+", 1)[1]: v for name, v in off.variant_changes.items()})
+            estimates.update({variant_effect(name): v for name, v in off.variant_changes.items()})
             cost = median_costs(audited, repeat) if estimates and repeat > 1 else {}
             for effect, est in estimates.items():
                 if effect == "viscosity":

@@ -67,8 +67,20 @@ WHY = {
 }
 
 #: effects that make a model variant of their own (MODEL+EFFECT) rather than a part of the model that a scene leaves
-#: out: effect -> what the variant is. Never switched on by a scene or ``all``; audited as a note, not as ``dropped``.
-VARIANTS = {"igs": "intergranular strain (Niemunis & Herle 1997): a state h and the parameters R, mR, mT, beta_r, chi"}
+#: out: effect -> (what it is, in a few words; what it adds). Never switched on by a scene or ``all``; audited as a
+#: note, not as ``dropped``.
+VARIANTS = {"igs": ("intergranular strain", "Niemunis & Herle 1997: a state h and the parameters R, mR, mT, beta_r, "
+                                            "chi")}
+
+
+def variant_name(label: str, effect: str) -> str:
+    """The model variant of the model written ``label`` with ``effect`` switched on: ('vw', 'igs') -> 'vw+igs'."""
+    return f"{label}+{effect}"
+
+
+def variant_effect(name: str) -> str:
+    """The effect a variant's name adds: 'vw+igs' -> 'igs'."""
+    return name.rsplit("+", 1)[1]
 
 #: what every quasi-static coaxial test needs, for whichever model has it
 QUASISTATIC = frozenset({"base", "density", "elasticity", "relaxation", "tg_stationary", "convective"})
@@ -152,7 +164,7 @@ def allowance(scene: str | None, effect: str) -> float:
 
 def scenes_table() -> str:
     """Text for ``gshlab scenes``: each scene and the effects it switches on and off per model; then, once, why each
-    effect is on or off (an effect's first reason holds in every scene not named beside another one); then the model
+    effect is on or off (an effect's first reason holds in every scene not named under another one); then the model
     variants, which no scene switches on."""
     from .models.registry import MODELS
 
@@ -183,12 +195,13 @@ def scenes_table() -> str:
                 reasons.setdefault(sc.why[eff], []).append(sc.name)
         for k, (text, where) in enumerate(sorted(reasons.items(), key=lambda r: r[0] != WHY.get(eff))):
             lines.extend(_wrapped(f"{eff:>13}: " if k == 0 else f"{'':>13}  in {', '.join(where)}: ", text))
-    variants = [f"{model}+{eff}" for model, cls in models.items() for eff in cls.effect_names() if eff in VARIANTS]
+    variants = [variant_name(model, e) for model, cls in models.items() for e in cls.effect_names() if e in VARIANTS]
     lines.append("")
     lines.append("model variants (no scene and no --effects all switches them on; run one by name, "
                  f"--model {variants[0]}):" if variants else "model variants: none")
     for v in variants:
-        lines.extend(_wrapped(f"{v:>13}: ", VARIANTS[v.split("+")[-1]]))
+        what, adds = VARIANTS[variant_effect(v)]
+        lines.extend(_wrapped(f"{v:>13}: ", f"{what} ({adds})"))
     return "\n".join(lines).rstrip()
 
 

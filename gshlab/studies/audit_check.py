@@ -23,8 +23,8 @@ import numpy as np
 #: the bounds an estimate must keep (module docstring)
 FACTOR, FLOOR, SMALL = 3.0, 1e-3, 3e-3
 
-COLUMNS = ["scene", "model", "effect", "kind", "estimate", "rerun", "ratio", "within_bounds", "seconds_auto", "audit_seconds",
-           "rhs_auto", "audit_rhs", "seconds_all", "rhs_all", "effects_auto", "effects_all"]
+COLUMNS = ["scene", "model", "effect", "kind", "estimate", "rerun", "ratio", "within_bounds", "seconds_auto",
+           "audit_seconds", "rhs_auto", "audit_rhs", "seconds_all", "rhs_all", "effects_auto", "effects_all"]
 
 
 def path_change(off, on) -> float:
@@ -52,10 +52,10 @@ def rerun_options(model, effects, effect) -> dict:
     """The options that switch ``effect`` on as a user would: a model variant's effect by the variant's name
     (``model="vw+igs"``); else ``effects`` with it added (``auto,NAME``; an explicit list: the model's effects with
     NAME on, :meth:`Model.effects_with`)."""
-    from ..scenes import VARIANTS
+    from ..scenes import VARIANTS, variant_name
 
     if effect in VARIANTS:
-        return {"model": f"{model.label}+{effect}"}
+        return {"model": variant_name(model.label, effect)}
     if not effects or effects == "auto":
         return {"effects": f"auto,{effect}"}
     return {"effects": ",".join(sorted(model.effects_with(effect)))}
@@ -80,11 +80,12 @@ def effect_rows(label: str, test: str, options: dict, off=None) -> list[dict]:
     """One row per effect the run of ``test`` with ``options`` (``off``, made here unless given) left out, and per
     model variant the audit sized: estimate, rerun, ratio, within bounds, and the run's seconds and audit seconds."""
     from ..errors import InputError
+    from ..scenes import variant_effect
 
     off = quiet_run(test, options) if off is None else off
     rows = []
     estimates = [(effect, "dropped", est) for effect, est in off.dropped.items()]
-    estimates += [(name.rsplit("+", 1)[1], "variant", est) for name, est in off.variant_changes.items()]
+    estimates += [(variant_effect(name), "variant", est) for name, est in off.variant_changes.items()]
     for effect, kind, est in estimates:
         rerun = None
         if effect != "viscosity":

@@ -44,7 +44,8 @@ OWN_OPTIONS = {o.name: o for o in (
     Option("seed", "int", 0, "seed of the random samples", low=0, high=2**63 - 1),
     Option("jobs", "int", None, "worker processes (default: the number of cores)", low=1, high=1024),
     Option("scheduler", "str", None, "run on Dask: tcp://HOST:PORT of a running scheduler, or 'local' for a "
-           "LocalCluster of --jobs workers (needs Dask: pip install \".[dask]\" in gshlab's folder)", metavar="ADDRESS"),
+           "LocalCluster of --jobs workers (needs Dask: pip install \".[dask]\" in gshlab's folder)",
+           metavar="ADDRESS"),
     Option("batch", "int", None, "points per task (default: automatic, at most 250)", low=1, high=100_000),
     Option("progress", "bool", False, "a progress bar on stderr"),
     Option("audit", "bool", True, "estimate each run's left-out effects as a single run does (warnings in "

@@ -495,7 +495,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
     import sys
 
     from ..engine.audit import COUNTERS, RHS, audit_plans, relative_contributions
-    from ..scenes import VARIANTS, allowance
+    from ..scenes import VARIANTS, allowance, variant_name
 
     tic, loading = time.perf_counter(), res.stats.compile_seconds
     model = res.model
@@ -515,7 +515,7 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
         res.stats.audit_rhs_evals = int(counts[RHS])
     res.dropped = {eff: dropped[eff] for eff in plans.off if eff in dropped and eff not in VARIANTS}
     res.dropped_rows = {eff: k for eff, k in rows.items() if eff not in VARIANTS}
-    variant = {eff: f"{model.label}+{eff}" for eff in plans.off if eff in dropped and eff in VARIANTS}
+    variant = {eff: variant_name(model.label, eff) for eff in plans.off if eff in dropped and eff in VARIANTS}
     res.variant_changes = {name: dropped[eff] for eff, name in variant.items()}
     res.variant_rows = {name: rows[eff] for eff, name in variant.items() if eff in rows}
     res.stats.audit_seconds = time.perf_counter() - tic - (res.stats.compile_seconds - loading)
@@ -537,11 +537,11 @@ def audit(res, scene: str | None, auto: bool = True, values: dict | None = None)
 def variant_notes(res) -> list[str]:
     """One line per model variant the audit sized (``res.variant_changes``): what running it instead would change —
     information about another model, not a judgement of this run (``--verbose`` prints them as ``note:`` lines)."""
-    from ..scenes import VARIANTS
+    from ..scenes import VARIANTS, variant_effect
 
     out = []
     for name, v in res.variant_changes.items():
-        what = VARIANTS[name.rsplit("+", 1)[1]].split(" (")[0].split(":")[0]
+        what = VARIANTS[variant_effect(name)][0]
         rows = res.variant_rows.get(name)
         over = f" over its first {rows} rows" if rows is not None else ""
         out.append(f"{res.model.label}: the model variant {name} ({what}) would change this stress path by about "
