@@ -80,7 +80,7 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
                 desc = f"  — {p['description']}" if p["description"] else ""
                 prov = f"  [{p['provenance']}]" if p["provenance"] else ""
                 rng = f"{'in ' + p['range'] if p.get('range') else '':<19}"
-                lines.append(f"      {k:>8} = {p['value']:<12g}{unit:<6}{rng}{desc}{prov}")
+                lines.append(f"      {k:>8} = {p['value']:<12g}{unit:<7}{rng}{desc}{prov}")
         lines.append("")
     if table is not None:
         from .studies.gsh_fit import reproduction_table

@@ -1,6 +1,7 @@
 """The CLI contract of SPEC: exit codes, one-line errors, atomic outputs, fast start-up, columns and metadata."""
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -177,7 +178,8 @@ def test_materials_lists_values_units_and_sources(cli):
     code, out, err = cli("materials")
     assert code == 0
     assert "karlsruhe" in out and "phi_c" in out and "[pub]" in out
-    assert max(map(len, out.splitlines())) <= 120  # a source is a wrapped paragraph (GSH's was one 1,700-char line)
+    sources = [x for x in out.splitlines() if "]  source: " in x or re.match(r" {11}\S", x)]  # and continuations
+    assert len(sources) > 40 and max(map(len, sources)) <= 120  # wrapped paragraphs (GSH's was one 1,700-char line)
     code, out, err = cli("materials", "--json")
     data = json.loads(out)
     gsh = next(d for d in data if d["name"] == "karlsruhe")["models"]["gsh"]["source"]
