@@ -4,6 +4,8 @@ matplotlib is imported here only (Agg backend, no screen needed); nothing else i
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .io import atomic_write
@@ -63,14 +65,23 @@ def _log_axis(a, axis: str = "x", wide: bool = False) -> None:
     ticks = []
     if lo > 0 and hi > lo:
         decades = range(int(np.floor(np.log10(lo))), int(np.ceil(np.log10(hi))) + 1)
+        fig = a.figure
+        room = (a.get_position().width * fig.get_figwidth() if axis == "x" else
+                a.get_position().height * fig.get_figheight())  # inches for the labels
+
+        def fits(ts) -> bool:  # labels of ~10 pt side by side (x) or stacked (y) without touching
+            need = sum(0.085 * len(f"{t:g}") + 0.12 for t in ts) if axis == "x" else 0.22 * len(ts)
+            return need <= 0.9 * room
+
         for subs in sets:
             ticks = [m * 10.0 ** d for d in decades for m in subs if lo <= m * 10.0 ** d <= hi]
-            if 3 <= len(ticks) <= 12:
+            if 3 <= len(ticks) <= 12 and fits(ticks):
                 break
         if len(ticks) < 3:
             ticks = [t for t in MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi) if lo <= t <= hi]
-        if len(ticks) > 12:  # many decades: one label per decade
-            ticks = [10.0 ** d for d in decades if lo <= 10.0 ** d <= hi]
+        per_decade = [10.0 ** d for d in decades if lo <= 10.0 ** d <= hi]
+        if len(ticks) > 12 or (not fits(ticks) and len(per_decade) >= 3):  # many decades: one label per decade
+            ticks = per_decade
     ax.set_major_locator(FixedLocator(ticks))
     ax.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set_minor_locator(NullLocator())
@@ -128,13 +139,298 @@ def _layout(nrows: int, ncols: int, figsize, table=None):
     return fig, (axes[0] if nrows == 1 else axes)
 
 
-def _finish(fig, axes, title: str = ""):
+def _finish(fig, axes, title: str = "", key=None):
+    """Grid, title, layout, legends placed off the curves. ``key``: the panel whose legend (the models, ✕ where one
+    stopped) becomes one legend above the panels, with the note of every curve that ran off its panel."""
     for a in axes:
         a.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
+    if key is None:
+        fig.tight_layout()
+        place_legends(fig)
+        return fig
+    handles, labels = key.get_legend_handles_labels()
+    if key.get_legend() is not None:
+        key.get_legend().remove()
+    for h, note in getattr(fig, "_gshlab_runaways", {}).values():
+        handles.append(h)
+        labels.append(note)
+    top_legend(fig, handles, labels, title)
     return fig
+
+
+def top_legend(fig, handles, labels, title: str = "", ncol: int = 2, fontsize: float = 8) -> None:
+    """One legend above the panels, just below the title, and the panels laid out below it (measured, so whatever
+    the figure's height and the lines of title and legend)."""
+    renderer = fig.canvas.get_renderer()
+    h = fig.bbox.height
+    top = 1.0 - 4.0 / h
+    if fig._suptitle is not None:
+        top = fig._suptitle.get_window_extent(renderer).y0 / h - 3.0 / h
+    if labels:
+        leg = fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, top),
+                         ncol=min(len(labels), ncol), fontsize=fontsize, frameon=False)
+        top = leg.get_window_extent(renderer).y0 / h
+    want = top - 4.0 / h
+    rect = [0.0, 0.0, 1.0, want]
+    for _ in range(2):  # tight_layout leaves room for the title on its own: move the rect until the panels meet it
+        fig.tight_layout(rect=rect)
+        reached = max(a.get_tightbbox(renderer).y1 for a in fig.axes if a.get_visible()) / h
+        rect[3] = min(1.0, rect[3] + want - reached)
+    fig.tight_layout(rect=rect)
+    place_legends(fig, tuple(rect))
+
+
+# ---------------------------------------------------------------------------------------------- report-grade curves
+#: a curve of fewer rows than this is drawn with a marker at every row (a run that stopped after a step or two)
+SHORT_CURVE = 6
+#: a model whose values on an axis reach this many times those of every other model of the panel runs away: the
+#: axis is held to the others' range and the runaway curve marked where it leaves it
+RUNAWAY = 20.0
+STOP_MARKER = dict(marker="X", ms=8, ls="none", mec="k", mew=0.6, zorder=6)
+
+
+def curve(a, x, y, model: str, st: dict, stopped: str | None = None, **kw):
+    """One model's curve in a panel, tagged with the model (``gid``) for :func:`clip_runaways`: a marker at every
+    row where it has fewer than SHORT_CURVE rows; ✕ at its last row where the run stopped at the named limit
+    ``stopped``."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < SHORT_CURVE:
+        kw = {"marker": "o", "ms": 4, **kw}
+    a.plot(x, y, gid=model, **st, **kw)
+    if stopped and len(x):
+        a.plot(x[-1:], y[-1:], gid=f"end:{model}", color=st["color"], **STOP_MARKER)
+
+
+def stop_key(a, stops: dict) -> None:
+    """The legend entry of the ✕ markers (``stops``: model -> the limit it stopped at), when any model stopped: each
+    limit and where on this panel's x axis (call it once the axis is labelled)."""
+    if not stops:
+        return
+    sym, unit = _short_label(a.get_xlabel())
+    at = {ln.get_gid()[4:]: float(ln.get_xdata()[0]) for ln in a.lines if str(ln.get_gid()).startswith("end:")}
+    where = ", ".join(f"{m} ({r}" + (f", {sym} = {_with_unit(at[m], unit)}" if m in at else "") + ")"
+                      for m, r in stops.items())
+    a.plot([], [], color="0.5", label=f"where a run stopped at its named limit: {where}", **STOP_MARKER)
+
+
+def _with_unit(v: float, unit: str) -> str:
+    """'0.13 %', '−0.94×10⁻⁴' (a unit that is a power of ten multiplies), '33 kPa'."""
+    if unit.startswith("10"):
+        return f"{_num(v)}×{unit}"
+    return f"{_num(v)} {unit}" if unit else _num(v)
+
+
+def _num(v: float) -> str:
+    """3 significant digits, powers of ten written as such (7.0·10⁵, not 7e+05)."""
+    if v != 0.0 and not 1e-3 <= abs(v) < 1e5:
+        exp = int(math.floor(math.log10(abs(v))))
+        sup = str(exp).translate(str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹"))
+        return f"{v / 10 ** exp:.2g}·10{sup}"
+    return f"{v:.3g}"
+
+
+def _short_label(text: str) -> tuple[str, str]:
+    """('q', 'kPa') from an axis label 'deviator stress q [kPa]' (the symbol: the label's last word before its
+    unit)."""
+    head, _, rest = text.partition(" [")
+    unit = rest.split("]", 1)[0] if rest else ""
+    words = head.replace("(log)", "").split(" = ")[0].split()
+    return (words[-1] if words else "value"), ("" if unit in ("-", "") else unit)
+
+
+def clip_runaways(a, which: str = "y", factor: float = RUNAWAY) -> list[str]:
+    """Keep a panel readable when one model runs away: on each linear axis of ``which`` ("x", "y" or "xy": the
+    responses, not the driven strain a model may stop short of) where the values of some models (the curves drawn by
+    :func:`curve`) reach ``factor`` times those of all the others (the largest such jump), the axis is held to the
+    others' range — unless the others are fewer and all stopped early at a limit (✕); each runaway curve ends at a marker (▲▼◀▶) where it leaves the panel, with a legend entry naming
+    where and how far it went. Returns the notes."""
+    groups: dict = {}
+    for ln in a.lines:
+        gid = ln.get_gid()
+        if gid and not gid.startswith("end:"):
+            groups.setdefault(gid, []).append(ln)
+    if len(groups) < 2:
+        return []
+    stopped = {str(ln.get_gid())[4:] for ln in a.lines if str(ln.get_gid()).startswith("end:")}
+    window = [list(a.get_xlim()), list(a.get_ylim())]
+    runaway: dict = {}  # model -> the axes (0 = x, 1 = y) it runs away on
+    for axis in (0, 1):
+        if "xy"[axis] not in which or (a.get_xscale() if axis == 0 else a.get_yscale()) != "linear":
+            continue
+        values = {}
+        for m, lines in groups.items():
+            v = np.concatenate([np.asarray(ln.get_xdata() if axis == 0 else ln.get_ydata(), float) for ln in lines])
+            v = v[np.isfinite(v)]
+            if v.size:
+                values[m] = v
+        spans = sorted((float(np.abs(v).max()), m) for m, v in values.items())
+        cut = next((k for k in range(len(spans) - 1, 0, -1) if spans[k][0] > factor * spans[k - 1][0] > 0.0), None)
+        if cut is None:
+            continue
+        tame = [m for _, m in spans[:cut]]
+        if len(tame) <= len(spans) - cut and all(m in stopped for m in tame):
+            continue  # the small ones stopped early: they do not set the scale of those that ran on
+        lo = min(float(values[m].min()) for m in tame)
+        hi = max(float(values[m].max()) for m in tame)
+        pad = 0.08 * max(hi - lo, 1e-12 * max(abs(hi), 1.0))
+        window[axis] = [lo - pad, hi + pad]
+        (a.set_xlim if axis == 0 else a.set_ylim)(lo - pad, hi + pad)
+        for _, m in spans[cut:]:
+            runaway.setdefault(m, []).append(axis)
+    names = (_short_label(a.get_xlabel()), _short_label(a.get_ylabel()))
+    (x0, x1), (y0, y1) = window
+    notes = []
+    for m, axes in runaway.items():
+        ln = max(groups[m], key=lambda line: len(line.get_xdata()))
+        x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        outside = (x < x0) | (x > x1) | (y < y0) | (y > y1)
+        if not outside.any():
+            continue
+        i = int(np.argmax(outside))
+        px, py, f = x[i], y[i], 1.0
+        if i > 0:  # where the segment from the last row inside crosses the window's edge
+            dx, dy = x[i] - x[i - 1], y[i] - y[i - 1]
+            for edge, start, step in ((x0, x[i - 1], dx), (x1, x[i - 1], dx), (y0, y[i - 1], dy), (y1, y[i - 1], dy)):
+                if step != 0.0 and 0.0 <= (edge - start) / step <= f:
+                    g = (edge - start) / step
+                    cx, cy = x[i - 1] + g * dx, y[i - 1] + g * dy
+                    if x0 - 1e-9 * abs(x1 - x0) <= cx <= x1 + 1e-9 * abs(x1 - x0) and \
+                            y0 - 1e-9 * abs(y1 - y0) <= cy <= y1 + 1e-9 * abs(y1 - y0):
+                        f, px, py = g, cx, cy
+        px, py = min(max(px, x0), x1), min(max(py, y0), y1)
+        on_x = abs(px - x1) <= 1e-9 * abs(x1 - x0) or abs(px - x0) <= 1e-9 * abs(x1 - x0)
+        marker = (">" if px >= x1 else "<") if on_x else ("^" if py >= y1 else "v")
+        axis = axes[0]
+        sym, unit = names[axis]
+        osym, ounit = names[1 - axis]
+        v = x if axis == 0 else y
+        far = float(v[np.argmax(np.abs(v))])
+        where = py if axis == 0 else px
+        note = (f"{m}: runs off the panel at {osym} = {_with_unit(where, ounit)} ({sym} reaches "
+                f"{_with_unit(far, unit)})")
+        ln.set_data(np.r_[x[:i], px], np.r_[y[:i], py])  # the curve ends where it leaves the panel
+        for end in a.lines:
+            if end.get_gid() == f"end:{m}":
+                end.set_visible(False)
+        mark, = a.plot([px], [py], marker=marker, ms=9, ls="none", color=ln.get_color(), mec="k", mew=0.6,
+                       clip_on=False, zorder=7, label="_runaway")
+        a.figure.__dict__.setdefault("_gshlab_runaways", {}).setdefault(m, (mark, note))
+        notes.append(note)
+    return notes
+
+
+# ---------------------------------------------------------------------------------------------- legends
+LOCATIONS = ("upper left", "upper right", "lower right", "lower left", "center left", "center right",
+             "lower center", "upper center", "center")
+
+
+def _legend(a, handles=None, labels=None, **kw):
+    """An axes legend placed where it covers no curve (:func:`place_legends` checks it again once the figure is laid
+    out); ``kw`` as ``Axes.legend`` takes them (``loc`` is the first place tried)."""
+    kw = {"fontsize": 8, **kw}
+    if handles is None:
+        handles, labels = a.get_legend_handles_labels()
+    elif labels is None:
+        labels = [h.get_label() for h in handles]
+    a._gshlab_legend = (list(handles), list(labels), kw)
+    return a.legend(handles, labels, **kw)
+
+
+def legend_covers(a, renderer=None) -> list[str]:
+    """The labels (or gids) of the curves and markers that the legend of axes ``a`` covers (empty: none)."""
+    from matplotlib.transforms import Bbox
+
+    leg = a.get_legend()
+    if leg is None or not leg.get_visible():
+        return []
+    fig = a.figure
+    renderer = renderer or fig.canvas.get_renderer()
+    box = leg.get_window_extent(renderer)
+    inner = Bbox.from_extents(box.x0 + 1, box.y0 + 1, box.x1 - 1, box.y1 - 1)
+    axes_box = a.get_window_extent(renderer)
+    hit = []
+    for ln in a.lines:
+        x, y = ln.get_xdata(orig=False), ln.get_ydata(orig=False)
+        if len(x) == 0 or not ln.get_visible():
+            continue
+        xy = ln.get_transform().transform(np.column_stack([np.asarray(x, float), np.asarray(y, float)]))
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        if not len(xy):
+            continue
+        if ln.get_clip_on():  # what lies outside the panel is not drawn
+            keep = ((xy[:, 0] >= axes_box.x0 - 1) & (xy[:, 0] <= axes_box.x1 + 1) & (xy[:, 1] >= axes_box.y0 - 1)
+                    & (xy[:, 1] <= axes_box.y1 + 1))
+        else:
+            keep = np.ones(len(xy), bool)
+        pts = xy[keep]
+        inside = bool(len(pts)) and bool(np.any((pts[:, 0] > inner.x0) & (pts[:, 0] < inner.x1)
+                                                & (pts[:, 1] > inner.y0) & (pts[:, 1] < inner.y1)))
+        if not inside and ln.get_linestyle() not in ("None", "none", "", " ") and len(xy) > 1:
+            from matplotlib.path import Path as MPath
+
+            inside = MPath(xy).intersects_bbox(inner, filled=False)
+            if inside and ln.get_clip_on():  # a segment crossing the box only outside the panel does not count
+                inside = MPath(xy).intersects_bbox(Bbox.intersection(inner, axes_box) or inner, filled=False)
+        if inside:
+            hit.append(ln.get_label() if not str(ln.get_label()).startswith("_") else str(ln.get_gid() or "curve"))
+    return hit
+
+
+def _headroom(a, handles, labels, kw, renderer, most: float = 0.55) -> bool:
+    """Make room for the legend above the curves: the y axis extended upwards so that the data stay below a legend
+    in the upper right or left corner (at most ``most`` of the panel's height given up). False where it cannot."""
+    leg = a.legend(handles, labels, loc="upper right", **kw)
+    share = leg.get_window_extent(renderer).height / max(a.get_window_extent(renderer).height, 1.0) + 0.04
+    if share > most:
+        return False
+    lo, hi = a.get_ylim()
+    if a.get_yscale() == "log":
+        if lo <= 0:
+            return False
+        a.set_ylim(lo, lo * (hi / lo) ** (1.0 / (1.0 - share)))
+    elif a.get_yscale() == "linear":
+        a.set_ylim(lo, lo + (hi - lo) / (1.0 - share))
+    else:
+        return False
+    for loc in ("upper right", "upper left", "upper center"):
+        a.legend(handles, labels, loc=loc, **kw)
+        if not legend_covers(a, renderer):
+            return True
+    a.set_ylim(lo, hi)
+    return False
+
+
+def place_legends(fig, rect=None) -> None:
+    """Move every axes legend that covers a curve to a corner or side where it covers none, else outside the panel
+    (to its right), and lay the figure out again (``rect``: as ``tight_layout`` takes it)."""
+    renderer = fig.canvas.get_renderer()
+    moved = False
+    for a in fig.axes:
+        leg = a.get_legend()
+        if leg is None or not legend_covers(a, renderer):
+            continue
+        stored = getattr(a, "_gshlab_legend", None)
+        if stored is not None:
+            handles, labels, kw = stored[0], stored[1], dict(stored[2])
+        else:
+            handles, labels = a.get_legend_handles_labels()
+            kw = {"fontsize": leg.get_texts()[0].get_fontsize() if leg.get_texts() else 8}
+        kw.pop("loc", None)
+        kw.pop("bbox_to_anchor", None)
+        if not handles:
+            continue
+        for loc in LOCATIONS:
+            a.legend(handles, labels, loc=loc, **kw)
+            if not legend_covers(a, renderer):
+                break
+        else:
+            if not _headroom(a, handles, labels, kw, renderer):
+                a.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
+                moved = True
+    if moved:
+        fig.tight_layout(**({"rect": rect} if rect is not None else {}))
 
 
 def on_materials(materials: dict) -> str:
@@ -162,34 +458,38 @@ def _limit_lines(a, model, st, curve, g):
                    label=f"{model}: limit in {where}, q/p = {ratio:.3g} at p0 (at e0 for every p)", **st)
 
 
-def axisym_figure(df, title: str = "", limit_lines: dict | None = None, legend: dict | None = None, table=None):
+def axisym_figure(df, title: str = "", limit_lines: dict | None = None, legend: dict | None = None, table=None,
+                  stops: dict | None = None):
     """Axisymmetric tests. Drained: q–ε_a, ε_v–ε_a, q–p (with each model's limit lines), e–log p. Undrained
     (constant volume, ``u_pore``): the effective stress path q–p′ with the limit lines and ○ at the phase
-    transformation, q–ε_a, u–ε_a, p′–ε_a. ``legend``: model -> label; ``table``: the comparison table, as a panel."""
+    transformation, q–ε_a, u–ε_a, p′–ε_a. ``legend``: model -> label; ``table``: the comparison table, as a panel;
+    ``stops``: model -> the named limit it stopped at (✕ at the end of its curves). A model that runs away is
+    clipped (:func:`clip_runaways`)."""
     from .tests_lab.metrics import phase_transformation
 
     undrained = "u_pore" in df and float(np.abs(df["eps_v"]).max()) < 1e-9  # at constant volume
     fig, ax = _layout(2, 2, (10, 8), table)
-    legend = legend or {}
+    legend, stops = legend or {}, stops or {}
     path, q_eps = (ax[0, 0], ax[0, 1]) if undrained else (ax[1, 0], ax[0, 0])
     for k, (model, g) in enumerate(_groups(df)):
         st = _style(model, k)
-        q_eps.plot(100 * g["eps_a"], g["q"], label=legend.get(model, model), **st)
-        path.plot(g["p"], g["q"], **st)
+        end = stops.get(model)
+        curve(q_eps, 100 * g["eps_a"], g["q"], model, st, end, label=legend.get(model, model))
+        curve(path, g["p"], g["q"], model, st, end)
         if undrained:
-            ax[1, 0].plot(100 * g["eps_a"], g["u_pore"], **st)
-            ax[1, 1].plot(100 * g["eps_a"], g["p"], **st)
+            curve(ax[1, 0], 100 * g["eps_a"], g["u_pore"], model, st, end)
+            curve(ax[1, 1], 100 * g["eps_a"], g["p"], model, st, end)
             j = phase_transformation({"p": g["p"].to_numpy()})
             if j is not None:
                 path.plot([g["p"].iloc[j]], [g["q"].iloc[j]], marker="o", ms=7, mfc="white", ls="none", **st)
         else:  # drained paths of one start overlap: each one's end marked
-            path.plot([g["p"].iloc[-1]], [g["q"].iloc[-1]], marker="s", ms=5, ls="none", **st)
-            ax[0, 1].plot(100 * g["eps_a"], 100 * g["eps_v"], **st)
-            ax[1, 1].plot(g["p"], g["e"], **st)
+            if not end:
+                path.plot([g["p"].iloc[-1]], [g["q"].iloc[-1]], marker="s", ms=5, ls="none", **st)
+            curve(ax[0, 1], 100 * g["eps_a"], 100 * g["eps_v"], model, st, end)
+            curve(ax[1, 1], g["p"], g["e"], model, st, end)
         if limit_lines and model in limit_lines:
             _limit_lines(path, model, st, limit_lines[model], g)
     q_eps.set(xlabel="axial strain ε_a [%]", ylabel="deviator stress q [kPa]")
-    q_eps.legend(loc="best", fontsize=9)
     path.set(xlabel=f"mean effective stress p{'′' if undrained else ''} [kPa]", ylabel="deviator stress q [kPa]")
     path.set_xlim(left=0)
     if undrained:
@@ -198,22 +498,28 @@ def axisym_figure(df, title: str = "", limit_lines: dict | None = None, legend: 
         ax[1, 0].set(xlabel="axial strain ε_a [%]", ylabel="excess pore pressure u [kPa]")
         ax[1, 1].set(xlabel="axial strain ε_a [%]", ylabel="mean effective stress p′ [kPa]")
     else:
-        path.plot([], [], marker="s", ms=5, ls="none", color="0.3", label="end of the test")
+        if len(stops) < df["model"].nunique():
+            path.plot([], [], marker="s", ms=5, ls="none", color="0.3", label="end of the test")
         ax[0, 1].set(xlabel="axial strain ε_a [%]", ylabel="volumetric strain ε_v [%] (compaction +)")
         ax[1, 1].set(xlabel="mean effective stress p [kPa] (log)", ylabel="void ratio e [-]")
         _log_axis(ax[1, 1])
+    stop_key(q_eps, stops)
+    for a in [q_eps] + [a for a in ax.flat if a is not q_eps]:  # the notes of the q–ε_a panel first
+        clip_runaways(a, "xy" if a is path else "y")
+    path.set_xlim(left=0)  # the limit lines start at the origin
     if path.get_legend_handles_labels()[1]:
-        path.legend(loc="best", fontsize=7)
-    return _finish(fig, ax.flat, title)
+        _legend(path, fontsize=7)
+    return _finish(fig, ax.flat, title, key=q_eps)
 
 
 BRANCHES = {0: ("loading", "-"), 1: ("unloading", "--"), 2: ("reloading", ":")}
 
 
-def oedometer_figure(df, title: str = "oedometer", legend: dict | None = None, table=None):
-    """e–log σ_a and K0–log σ_a, the loading, unloading and reloading branches in their own line style."""
+def oedometer_figure(df, title: str = "oedometer", legend: dict | None = None, table=None, stops: dict | None = None):
+    """e–log σ_a and K0–log σ_a, the loading, unloading and reloading branches in their own line style; ✕ where a
+    model stopped at a named limit (``stops``: model -> limit)."""
     fig, ax = _layout(1, 2, (10, 4.6), table)
-    legend = legend or {}
+    legend, stops = legend or {}, stops or {}
     for k, (model, g) in enumerate(_groups(df)):
         st = _style(model, k)
         seg = g["segment"].clip(lower=0)
@@ -222,33 +528,39 @@ def oedometer_figure(df, title: str = "oedometer", legend: dict | None = None, t
             if not rows.any():
                 continue
             rows = rows | np.r_[rows[1:], False]  # each branch starts where the one before ended
-            ax[0].plot(g["sig_a"][rows], g["e"][rows], ls=ls, **st)
-            ax[1].plot(g["sig_a"][rows], g["K0"][rows], ls=ls, **st)
+            last = bool(rows[-1])  # the branch the run ended on
+            for a, col in ((ax[0], "e"), (ax[1], "K0")):
+                curve(a, g["sig_a"][rows], g[col][rows], model, st, stops.get(model) if last else None, ls=ls)
         ax[0].plot([], [], label=legend.get(model, model), **st)
     for b, (name, ls) in BRANCHES.items():
         if ((df["segment"].clip(lower=0)) == b).any():
             ax[1].plot([], [], ls=ls, color="0.3", label=name)
     ax[0].set(xlabel="axial stress σ_a [kPa] (log)", ylabel="void ratio e [-]")
     ax[1].set(xlabel="axial stress σ_a [kPa] (log)", ylabel="K0 = σ_r/σ_a [-]")
+    stop_key(ax[0], stops)
     _log_axis(ax[0])
     _log_axis(ax[1])
-    ax[0].legend(loc="best", fontsize=9)
-    ax[1].legend(loc="best", fontsize=9)
-    return _finish(fig, ax, title)
+    for a in ax:
+        clip_runaways(a)
+    _legend(ax[1], fontsize=9)
+    return _finish(fig, ax, title, key=ax[0])
 
 
-def cyclic_figure(df, metrics=None, title: str = "cyclic", legend: dict | None = None, table=None):
-    """Hysteresis loops q–ε_a, the effective stress path p–q, and p at the end of each cycle."""
+def cyclic_figure(df, metrics=None, title: str = "cyclic", legend: dict | None = None, table=None,
+                  stops: dict | None = None):
+    """Hysteresis loops q–ε_a, the effective stress path p–q, and p at the end of each cycle; ✕ where a model
+    stopped at a named limit (``stops``: model -> limit)."""
     fig, ax = _layout(1, 3, (14, 4.6), table)
-    legend = legend or {}
+    legend, stops = legend or {}, stops or {}
     f, unit = _strain_unit(df["eps_a"])
     for k, (model, g) in enumerate(_groups(df)):
         st = _style(model, k)
-        ax[0].plot(f * g["eps_a"], g["q"], lw=0.8, label=legend.get(model, model), **st)
-        ax[1].plot(g["p"], g["q"], lw=0.8, **st)
+        end = stops.get(model)
+        curve(ax[0], f * g["eps_a"], g["q"], model, st, end, lw=0.8, label=legend.get(model, model))
+        curve(ax[1], g["p"], g["q"], model, st, end, lw=0.8)
         if metrics is not None and len(metrics):
             m = metrics[metrics["model"] == model]
-            ax[2].plot(m["cycle"], m["p_end"], marker="o", ms=3, **st)
+            curve(ax[2], m["cycle"], m["p_end"], model, st, end, marker="o", ms=3)
     ax[0].set(xlabel=f"axial strain ε_a {unit}", ylabel="deviator stress q [kPa]")
     ax[1].set(xlabel="mean effective stress p [kPa]", ylabel="deviator stress q [kPa]")
     ax[2].set(xlabel="cycle [-]", ylabel="mean effective stress at cycle end [kPa]")
@@ -256,8 +568,10 @@ def cyclic_figure(df, metrics=None, title: str = "cyclic", legend: dict | None =
 
     ax[0].xaxis.set_major_locator(MaxNLocator(6))
     ax[2].xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax[0].legend(loc="best", fontsize=9)
-    return _finish(fig, ax, title)
+    stop_key(ax[0], stops)
+    for a in ax:
+        clip_runaways(a, "xy" if a is ax[1] else "y")
+    return _finish(fig, ax, title, key=ax[0])
 
 
 # ---------------------------------------------------------------------------------------------- paths with shear
@@ -301,28 +615,32 @@ def _held(a, values, axis: str = "y") -> None:
         (a.set_ylim if axis == "y" else a.set_xlim)(*held)
 
 
-def shear_figure(df, title: str = "", legend: dict | None = None):
-    """A path with shear (``shear_frame``): τ–γ, the stress path τ–σ_n, σ_n–γ, and ε_v–γ (or u–γ)."""
+def shear_figure(df, title: str = "", legend: dict | None = None, stops: dict | None = None):
+    """A path with shear (``shear_frame``): τ–γ, the stress path τ–σ_n, σ_n–γ, and ε_v–γ (or u–γ); ✕ where a model
+    stopped at a named limit (``stops``: model -> limit)."""
     fig, ax = _layout(2, 2, (10, 8))
-    legend = legend or {}
+    legend, stops = legend or {}, stops or {}
     ij = df.attrs.get("component", "12")
     n = f"σ_{ij[0] * 2}"
     for k, (model, g) in enumerate(_groups(df)):
         st = _style(model, k)
-        ax[0, 0].plot(100 * g["gamma"], g["tau"], label=legend.get(model, model), **st)
-        ax[0, 1].plot(g["sig_n"], g["tau"], **st)
-        ax[1, 0].plot(100 * g["gamma"], g["sig_n"], **st)
-        ax[1, 1].plot(100 * g["gamma"], g["u_pore"] if "u_pore" in g else 100 * g["eps_v"], **st)
+        end = stops.get(model)
+        curve(ax[0, 0], 100 * g["gamma"], g["tau"], model, st, end, label=legend.get(model, model))
+        curve(ax[0, 1], g["sig_n"], g["tau"], model, st, end)
+        curve(ax[1, 0], 100 * g["gamma"], g["sig_n"], model, st, end)
+        curve(ax[1, 1], 100 * g["gamma"], g["u_pore"] if "u_pore" in g else 100 * g["eps_v"], model, st, end)
     gam, tau = f"shear strain γ = 2ε_{ij} [%]", f"shear stress τ = σ_{ij} [kPa]"
     ax[0, 0].set(xlabel=gam, ylabel=tau)
     ax[0, 1].set(xlabel=f"normal stress σ_n = {n} [kPa]", ylabel=tau)
     ax[1, 0].set(xlabel=gam, ylabel=f"normal stress σ_n = {n} [kPa]")
     ax[1, 1].set(xlabel=gam, ylabel="excess pore pressure u [kPa]" if "u_pore" in df else
                  "volumetric strain ε_v [%] (compaction +)")
-    ax[0, 0].legend(loc="best", fontsize=9)
+    stop_key(ax[0, 0], stops)
+    for a in ax.flat:
+        clip_runaways(a, "xy" if a is ax[0, 1] else "y")
     _held(ax[0, 1], df["sig_n"], "x")
     _held(ax[1, 0], df["sig_n"], "y")
-    return _finish(fig, ax.flat, title)
+    return _finish(fig, ax.flat, title, key=ax[0, 0])
 
 
 def _pi_xy(d1, d2, d3):
@@ -557,18 +875,20 @@ def _symlog_gamma(ax, gamma, amplitude: float, f: float) -> str:
 
 
 def dss_figure(df, cycles=None, title: str = "", legend: dict | None = None, control: str = "monotonic",
-               criteria: tuple[float, float] = (0.0, 0.0), table=None):
+               criteria: tuple[float, float] = (0.0, 0.0), table=None, stops: dict | None = None):
     """Direct simple shear, four panels. All: τ–γ and the stress path τ–σ_v (dashed: the largest mobilised friction
     atan(|τ|/σ_v) of each model). Monotonic: ε_v–γ (drained) or u_pore–γ (undrained) and atan(τ/σ_v)–γ. Cyclic
     (``cycles``: the per-cycle table): per cycle N the largest r_u (undrained; drained: ε_v at its end), and under
     stress control the double amplitude γ_DA, or under strain control (γ_DA prescribed) the secant modulus of whole
     loops; ``criteria``: the liquefaction criteria (γ_DA, r_u) drawn dashed, ★ at the first cycle meeting one.
-    ``legend``: model -> its label (material, e0, where it stopped); ``table``: the comparison table, as a panel."""
+    ``legend``: model -> its label (material, e0, where it stopped); ``table``: the comparison table, as a panel;
+    ``stops``: model -> the named limit it stopped at (✕ at the end of its curves; a curve of a few rows has a
+    marker at each)."""
     from matplotlib.ticker import MaxNLocator
 
     fig, ax = _layout(2, 2, (11, 8.4), table)
-    a = ax.flat
-    legend = legend or {}
+    a = list(ax.flat)
+    legend, stops = legend or {}, stops or {}
     cyclic = control != "monotonic"
     undrained = "u_pore" in df
     gamma_da, r_u = criteria
@@ -576,16 +896,17 @@ def dss_figure(df, cycles=None, title: str = "", legend: dict | None = None, con
     sig_v_max = 1.1 * float(df["sig_v"].max())
     for k, (model, g) in enumerate(_groups(df)):
         st = _style(model, k)
-        a[0].plot(f * g["gamma"], g["tau"], label=legend.get(model, model), **st)
-        a[1].plot(g["sig_v"], g["tau"], **st)
+        end = stops.get(model)
+        curve(a[0], f * g["gamma"], g["tau"], model, st, end, label=legend.get(model, model))
+        curve(a[1], g["sig_v"], g["tau"], model, st, end)
         phi = float(np.abs(_friction_deg(g)).max())
         slope = np.tan(np.radians(phi))
         for side in ((1.0, -1.0) if cyclic else (1.0,)):
             a[1].plot([0.0, sig_v_max], [0.0, side * slope * sig_v_max], ls="--", lw=0.8,
                       label=f"{model}: largest atan(|τ|/σ_v) = {phi:.1f}°" if side > 0 else None, **st)
         if not cyclic:
-            a[2].plot(f * g["gamma"], g["u_pore"] if undrained else 100.0 * g["eps_v"], **st)
-            a[3].plot(f * g["gamma"], _friction_deg(g), **st)
+            curve(a[2], f * g["gamma"], g["u_pore"] if undrained else 100.0 * g["eps_v"], model, st, end)
+            curve(a[3], f * g["gamma"], _friction_deg(g), model, st, end)
             continue
         m = cycles[cycles["model"] == model]
         a[2].plot(m["cycle"], m["r_u_max"] if undrained else 100.0 * m["eps_v_end"], marker="o", ms=3, **st)
@@ -601,7 +922,7 @@ def dss_figure(df, cycles=None, title: str = "", legend: dict | None = None, con
     a[0].set(xlabel=f"shear strain γ = 2ε_12 {unit}" + _symlog_gamma(a[0], df["gamma"], first_amplitude, f),
              ylabel="shear stress τ = σ_12 [kPa]")
     a[1].set(xlabel="vertical effective stress σ_v [kPa]", ylabel="shear stress τ = σ_12 [kPa]", xlim=(0, sig_v_max))
-    a[1].legend(loc="best", fontsize=7)
+    stop_key(a[0], stops)
     if not cyclic:
         a[2].set(xlabel=f"shear strain γ {unit}", ylabel="excess pore pressure u = σ_v0 − σ_v [kPa]" if undrained
                  else "volumetric strain ε_v [%] (compaction +)")
@@ -609,7 +930,7 @@ def dss_figure(df, cycles=None, title: str = "", legend: dict | None = None, con
     else:
         if undrained:
             a[2].axhline(r_u, ls="--", lw=0.9, color="0.4", label=f"r_u = {r_u:g}")
-            a[2].legend(loc="lower right", fontsize=8)
+            _legend(a[2], loc="lower right", fontsize=8)
         a[2].set(xlabel="cycle N [-]", ylabel="largest pore-pressure ratio r_u = u/σ_v0 in the cycle [-]" if undrained
                  else "volumetric strain ε_v at the cycle's end [%] (compaction +)")
         star = "★ N_liq: the first cycle meeting a criterion"
@@ -621,18 +942,14 @@ def dss_figure(df, cycles=None, title: str = "", legend: dict | None = None, con
             a[3].plot([], [], marker="*", ms=10, ls="none", color="0.4", label=star)
             a[3].set(ylabel="secant shear modulus G_sec = Δτ/Δγ of whole loops [MPa]", ylim=(0, None))
         a[3].set(xlabel="cycle N [-]")
-        a[3].legend(loc="best", fontsize=8)
+        _legend(a[3], fontsize=8)
         for x in a[2:]:
             x.xaxis.set_major_locator(MaxNLocator(integer=True))
     for x in a:
-        x.grid(True, alpha=0.3)
-    handles, labels = a[0].get_legend_handles_labels()
-    h = fig.get_figheight()  # title and legend take their room in inches, whatever the height (a table below)
-    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.32 / h), ncol=min(len(labels), 2),
-               fontsize=8, frameon=False)
-    fig.suptitle(title)
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - (0.45 if len(labels) <= 2 else 0.6) / h))
-    return fig
+        clip_runaways(x, "xy" if x is a[1] else "y")
+    a[1].set_xlim(0, sig_v_max)
+    _legend(a[1], fontsize=7)
+    return _finish(fig, a, title, key=a[0])
 
 
 def csr_n_axes(ax, points: list[dict]) -> None:
@@ -666,4 +983,4 @@ def csr_n_axes(ax, points: list[dict]) -> None:
     ax.set_xlim(0.7, n_max * (12.0 if open_points else 1.5))  # room for the notes of the open points
     ax.set_ylim(0.0, 1.12 * max([p["csr"] for p in points] + [0.0]) or 1.0)
     ax.plot([], [], marker="o", mfc="white", ls="none", color="0.3", label="○→ not liquefied (cycles run)")
-    ax.legend(loc="best", fontsize=8)
+    _legend(ax, fontsize=8)

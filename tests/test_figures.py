@@ -28,6 +28,11 @@ def _labels(ax) -> list[str]:
     return [t.get_text() for t in leg.get_texts()] if leg else []
 
 
+def _all_labels(fig) -> list[str]:
+    """Every legend text of the figure: its panels' legends and the legend above the panels."""
+    return [t for a in fig.axes for t in _labels(a)] + [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+
+
 def _ylabels(fig) -> list[str]:
     return [a.get_ylabel() for a in fig.axes]
 
@@ -60,8 +65,7 @@ def test_undrained_triaxial_has_its_own_layout():
 
 def test_oedometer_marks_loading_unloading_and_reloading():
     fig = _figure(TESTS["oedometer"], model="vw", sigma_max=800.0, unload_to=200.0, reload_to=600.0, points=10)
-    labels = [t for a in fig.axes for t in _labels(a)]
-    assert {"loading", "unloading", "reloading", "vw"} <= set(labels)
+    assert {"loading", "unloading", "reloading", "vw"} <= set(_all_labels(fig))
     assert "σ_a 100 → 800 → 200 → 600 kPa" in _title(fig) and "K0 = 0.5" in _title(fig)
     plt.close(fig)
 

@@ -251,6 +251,8 @@ def figure(test, run, df, tables, settings):
     values = run.options if hasattr(run, "options") else {}
     kind = test.figure
     table = tables.get("metrics")
+    stops = {r.model.label: r.stopped.reason for r in getattr(run, "results", ())
+             if getattr(r, "stopped", None) is not None}
     if kind in ("axisym", "oedometer", "cyclic"):
         title, legend = describe(test, run)
     if kind == "axisym":
@@ -258,22 +260,22 @@ def figure(test, run, df, tables, settings):
 
         shear = plot.shear_frame(run) if test.name == "run" else None
         if shear is not None:
-            return plot.shear_figure(shear, title, legend)
-        return plot.axisym_figure(df, title, limit_lines(run), legend, table)
+            return plot.shear_figure(shear, title, legend, stops)
+        return plot.axisym_figure(df, title, limit_lines(run), legend, table, stops)
     if kind == "oedometer":
-        return plot.oedometer_figure(df, title, legend, table)
+        return plot.oedometer_figure(df, title, legend, table, stops)
     if kind == "cyclic":
         from ..tests_lab.metrics import cycle_metrics
 
         metrics = tables.get("table")
-        return plot.cyclic_figure(df, cycle_metrics(df) if metrics is None else metrics, title, legend, table)
+        return plot.cyclic_figure(df, cycle_metrics(df) if metrics is None else metrics, title, legend, table, stops)
     if kind == "dss":
         from ..tests_lab.dss import describe as describe_dss
         from ..tests_lab.metrics import GAMMA_DA_LIQUEFIED, RU_LIQUEFIED
 
         title, legend = describe_dss(run)
         return plot.dss_figure(df, tables["table"], title, legend, values["control"],
-                               (GAMMA_DA_LIQUEFIED, RU_LIQUEFIED), table)
+                               (GAMMA_DA_LIQUEFIED, RU_LIQUEFIED), table, stops)
     if kind == "moduli":
         return plot.moduli_figure(df, "small-strain moduli: " + _probe_text(run))
     if kind == "yield":

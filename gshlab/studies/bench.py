@@ -374,7 +374,8 @@ def _predicted_seconds(integ, last, tol, total) -> float:
 
 # ---------------------------------------------------------------------------------------------- figure
 def work_precision_figure(df):
-    """Error against CPU time, log–log, one panel per scene, one line per integrator (colour) and model (style)."""
+    """Error against CPU time, log–log, one panel per scene, one line per integrator (colour) and model (style); one
+    key below the panels (integrators by colour, models by line and marker), so that no legend covers a curve."""
     import numpy as np
 
     from ..plot import _plt
@@ -389,11 +390,15 @@ def work_precision_figure(df):
     cmap = plt.get_cmap("tab20")
     colour = {name: cmap(k % 20) for k, name in enumerate(integrators)}
     styles = ["-", "--", ":", "-."]
-    markers = ["o", "s", "^", "D"]
+    markers = ["o", "s", "^", "D", "v", "P"]
+    every_model = list(dict.fromkeys(df["model"]))  # one line style and marker per model, the same in every panel
+    used: dict = {}  # model -> (line style, marker) of its first panel
+    shown: set = set()
     for ax, scene in zip(axes.flat, scenes):
         d = df[(df["scene"] == scene) & (df["status"] == "ok")]
         models = list(dict.fromkeys(df[df["scene"] == scene]["model"]))
-        for mi, model in enumerate(models):
+        for model in models:
+            mi = every_model.index(model)
             for name in integrators:
                 g = d[(d["model"] == model) & (d["integrator"] == name)]
                 # along the run parameter (tolerance falling, or steps rising), not along the noisy timings
@@ -401,8 +406,10 @@ def work_precision_figure(df):
                 if g.empty:
                     continue
                 err = np.maximum(g["error"].to_numpy(), 1e-16)
-                ax.plot(g["seconds"], err, ls=styles[mi % 4], marker=markers[mi % 4], ms=3.5, lw=1.2,
-                        color=colour[name], label=f"{name} ({model})" if len(models) > 1 else name)
+                ax.plot(g["seconds"], err, ls=styles[mi % 4], marker=markers[mi % 6], ms=3.5, lw=1.2,
+                        color=colour[name])
+                used.setdefault(model, (styles[mi % 4], markers[mi % 6]))
+                shown.add(name)
         ref = df[df["scene"] == scene]["reference_check"]
         if len(ref):
             ax.axhline(max(float(ref.max()), 1e-16), color="0.5", lw=0.8, ls="--")
@@ -413,9 +420,24 @@ def work_precision_figure(df):
         ax.set(xlabel="CPU time per run [s]", ylabel="relative error of the stress–strain path [-]",
                title=scene)
         ax.grid(True, which="both", alpha=0.25)
-        ax.legend(fontsize=6.5, ncol=2, loc="best")
-    for ax in list(axes.flat)[len(scenes):]:
-        ax.set_visible(False)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=colour[n], lw=2, label=n) for n in integrators if n in shown]
+    models_key = [Line2D([], [], color="k", ls=ls, marker=mk, ms=4, label=f"model {m}") for m, (ls, mk) in used.items()]
+    spare = list(axes.flat)[len(scenes):]
+    for ax in spare:
+        ax.set_axis_off()
     fig.suptitle("work-precision: error against a converged reference vs CPU time (warm kernels)")
-    fig.tight_layout()
+    if spare:  # the key in the empty panel
+        first = spare[0].legend(handles=handles, loc="upper left", title="integrator (colour)", fontsize=9, ncol=2,
+                                frameon=False)
+        spare[0].add_artist(first)
+        spare[0].legend(handles=models_key, loc="upper right", title="model (line and marker)", fontsize=9,
+                        frameon=False)
+        fig.tight_layout()
+    else:
+        height = fig.get_figheight()
+        rows = math.ceil((len(handles) + len(models_key)) / 6)
+        fig.legend(handles=handles + models_key, loc="lower center", ncol=6, fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0.0, (0.25 * rows + 0.15) / height, 1.0, 1.0))
     return fig

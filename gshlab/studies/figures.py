@@ -64,18 +64,28 @@ def envelope_figure(df, increment: float | None = None, title: str = ""):
     ys = np.concatenate([ln.get_ydata() for ln in ax.lines])
     pad = 0.08 * max(np.ptp(xs), np.ptp(ys), 1e-9)
     x0, x1, y0, y1 = xs.min() - pad, xs.max() + pad, ys.min() - pad, ys.max() + pad
+    # the isotropic axis y = √2 x inside the window: the window reaches to the axis point nearest its centre
+    t = (0.5 * (x0 + x1) + SQRT2 * 0.5 * (y0 + y1)) / 3.0
+    room = max(pad, 0.2 * max(x1 - x0, y1 - y0))  # a stretch of the axis, not a corner
+    x0, x1, y0, y1 = min(x0, t - room), max(x1, t + room), min(y0, SQRT2 * t - room), max(y1, SQRT2 * t + room)
     t = np.array([min(x0, y0 / SQRT2), max(x1, y1 / SQRT2)])
     ax.plot(t, SQRT2 * t, ls=":", lw=0.9, color="0.5", label="isotropic axis σ_a = σ_r")
+    seen_t = 0.5 * (max(x0, y0 / SQRT2) + min(x1, y1 / SQRT2))  # the middle of its stretch in the window
+    ax.text(seen_t, SQRT2 * seen_t, " isotropic axis ", rotation=math.degrees(math.atan(SQRT2)), fontsize=7,
+            color="0.4", ha="center", va="bottom", rotation_mode="anchor")
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal", adjustable="box")
     ax.set(xlabel="axial stress σ_a [kPa]", ylabel="√2 × radial stress σ_r [kPa]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=9)
+    from ..plot import _legend, place_legends
+
+    _legend(ax, fontsize=9)
     ax.set_title((title + "\n" if title else "") +
                  f"response envelopes: stress after strain increments |Δε| = {inc:g} in every direction "
                  "(▶ α = 0: axial compression)", fontsize=9)
     fig.tight_layout()
+    place_legends(fig)
     return fig
 
 
@@ -143,7 +153,9 @@ def point_colours(long, axes: list, test) -> tuple[dict, object]:
 
 def _colour_key(fig, ax, key, handles: list) -> None:
     """Draw the key of the point colours: a legend of the points (beside the model line styles) or a colour bar."""
-    ax.legend(handles=handles, loc="best", fontsize=7)
+    from ..plot import _legend
+
+    _legend(ax, handles=handles, fontsize=7)
     if key[0] == "colorbar":
         bar = fig.colorbar(key[1], ax=ax, pad=0.02)
         bar.set_label(key[2], fontsize=8)
@@ -176,6 +188,8 @@ def sweep_figure(test: str, long, summary, axes: list, metadata: dict | None = N
     if test == "dss" and "N_liq" in summary and any(k in ("csr", "tau_amplitude") for k in keys):
         return csr_n_figure(long, summary, axes, metadata)
     plt = _plt()
+    from ..plot import STOP_MARKER, SHORT_CURVE, _legend, place_legends, top_legend
+
     fig, ax = plt.subplots(1, 2, figsize=(13.5, 5.0))
     xcol, ycol, head = {"triaxial": ("eps_a", "q", "q_max"), "oedometer": ("sig_a", "e", "e_end"),
                         "cyclic": ("eps_a", "q", "p_end"),
@@ -185,46 +199,80 @@ def sweep_figure(test: str, long, summary, axes: list, metadata: dict | None = N
     styles = ["-", "--", ":", "-."]
     xl, fx = label(xcol)
     yl, fy = label(ycol)
+    stopped: dict = {}  # model -> {limit: runs}
     for m_i, model in enumerate(models):
         g = long[long["model"] == model]
         for point, h in g.groupby("point", sort=True):
-            ax[0].plot(fx * h[xcol], fy * h[ycol], lw=0.8, ls=styles[m_i % len(styles)], color=colours[int(point)])
+            kw = dict(marker="o", ms=3) if len(h) < SHORT_CURVE else {}
+            ax[0].plot(fx * h[xcol], fy * h[ycol], lw=0.8, ls=styles[m_i % len(styles)], color=colours[int(point)],
+                       **kw)
+            if "status" in h and h["status"].iloc[-1] == "limit":
+                ax[0].plot(fx * h[xcol].iloc[-1:], fy * h[ycol].iloc[-1:], color=colours[int(point)], **STOP_MARKER)
+                reason = _limit_reason(summary, int(point), model)
+                stopped.setdefault(model, {}).setdefault(reason, 0)
+                stopped[model][reason] += 1
     handles = [Line2D([], [], ls=styles[i % len(styles)], color="k", label=m) for i, m in enumerate(models)]
+    if stopped:
+        text = "; ".join(f"{m}: " + ", ".join(f"{r} ({n} of {int((summary['model'] == m).sum())})"
+                                              for r, n in by.items()) for m, by in stopped.items())
+        handles.append(Line2D([], [], color="0.5", label=f"where a run stopped at its named limit — {text}",
+                              **STOP_MARKER))
+    points = []
     if key[0] == "legend":
-        handles += [Line2D([], [], color=colours[pt], lw=2, label=text) for pt, text in key[1].items()]
+        points = [Line2D([], [], color=colours[pt], lw=2, label=text) for pt, text in key[1].items()]
     ax[0].set(xlabel=xl, ylabel=yl, title=f"{test}: every point")
     if test == "oedometer":
         from ..plot import _log_axis
 
         _log_axis(ax[0])
-    _colour_key(fig, ax[0], key, handles)
+    if key[0] == "colorbar":
+        bar = fig.colorbar(key[1], ax=ax[0], pad=0.02)
+        bar.set_label(key[2], fontsize=8)
     key_x = next((a.key for a in axes if a.key in summary and np.issubdtype(summary[a.key].dtype, np.number)), None)
     if key_x is not None and head in summary and len(summary):
         random = any(a.is_random for a in axes)
         others = [a.key for a in axes if a.key != key_x and not a.is_random]
         groups = summary.groupby(["model"] + others, sort=False)
+        seen: dict = {}
         for k, (ident, g) in enumerate(groups):
             ident = ident if isinstance(ident, tuple) else (ident,)
             name = ident[0] + "".join(f", {o} = {_value_text(v)}" + (f" {u}" if (u := _key_unit(o, test)) else "")
                                       for o, v in zip(others, ident[1:]))
             g = g.sort_values(key_x)
-            st = _style(ident[0], 0) if len(groups) == len(models) else {}
-            ax[1].plot(g[key_x], g[head], marker="o", ms=3, lw=0.9, ls="none" if random else "-",
-                       label=name if len(groups) <= 12 else None, **st)
+            j = seen[ident[0]] = seen.get(ident[0], -1) + 1  # one colour per model, a line style per other value
+            st = _style(ident[0], models.index(ident[0]) if ident[0] in models else k)
+            ax[1].plot(g[key_x], g[head], marker="osD^v<>"[j % 7], ms=4, lw=0.9,
+                       ls="none" if random else styles[j % len(styles)], label=name if len(groups) <= 12 else None,
+                       **st)
         hl = {"q_max": "peak deviator stress q_max [kPa]", "e_end": "void ratio at the end e [-]",
               "p_end": "mean effective stress at the end p [kPa]", "tau_max": "peak shear stress τ_max [kPa]",
               "N_liq": "cycles to liquefaction N_liq [-] (0: not reached)"}[head]
         ax[1].set(xlabel=key_label(key_x, test), ylabel=hl, title=f"{head} against {key_x}")
         if len(groups) <= 12:
-            ax[1].legend(loc="best", fontsize=8)
+            _legend(ax[1], fontsize=8)
     else:
         ax[1].set_axis_off()
     for a in ax:
         a.grid(True, alpha=0.3)
     what = {"dss": "DSS"}.get(test, test)
-    fig.suptitle(f"{what} sweep over {', '.join(keys)}: {start_text(long, metadata)}", fontsize=9)
-    fig.tight_layout()
+    title = f"{what} sweep over {', '.join(keys)}: {start_text(long, metadata)}"
+    fig.suptitle(title, fontsize=9)
+    if len(points) + len(handles) > 8:  # the points' colours above the panels, the models' styles in the panel
+        _legend(ax[0], handles=handles, fontsize=7)
+        top_legend(fig, points, [h.get_label() for h in points], title, ncol=4, fontsize=7)
+    else:
+        _legend(ax[0], handles=handles + points, fontsize=7)
+        fig.tight_layout()
+        place_legends(fig)
     return fig
+
+
+def _limit_reason(summary, point: int, model: str) -> str:
+    """The named limit a sweep point's run stopped at (the summary's ``reason``)."""
+    if "reason" not in summary:
+        return "a limit"
+    row = summary[(summary["point"] == point) & (summary["model"] == model)]
+    return str(row["reason"].iloc[0]) if len(row) and isinstance(row["reason"].iloc[0], str) else "a limit"
 
 
 def _values_text(values, fmt: str = "g") -> str:
@@ -310,6 +358,9 @@ def csr_n_figure(long, summary, axes: list, metadata: dict | None = None):
     kind = "undrained" if "u_pore" in long else "drained"
     fig.suptitle(f"{kind} cyclic DSS over {', '.join(keys)}: {start_text(long, metadata)}", fontsize=9)
     fig.tight_layout()
+    from ..plot import place_legends
+
+    place_legends(fig)
     return fig
 
 
