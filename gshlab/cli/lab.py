@@ -201,110 +201,11 @@ def summary_line(test: str, g) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- figures
-def describe(test, run) -> tuple[str, dict]:
-    """(figure title, {model: legend label}): the test and its path, the material(s), the start (e0 and p0, or σ_a0,
-    σ_r0 and K0) — once when every model shares it, else per model — and where a model stopped."""
-    o = run.options
-    kind = test.name
-    if kind == "triaxial":
-        what = (f"{'drained' if o['drained'] else 'undrained'}{' constant-p' if o['constant_p'] else ''} triaxial "
-                f"{'compression' if o['compression'] else 'extension'} to |ε_a| = {100 * o['axial_strain']:g} %")
-    elif kind == "oedometer":
-        levels = [run.results[0].start.sigma[0], o["sigma_max"], o["unload_to"], o["reload_to"]]
-        what = "oedometer, σ_a " + " → ".join(f"{x:g}" for x in levels if x is not None) + " kPa"
-    elif kind == "cyclic":
-        amp = (f"ε_a amplitude {o['amplitude']:g}" if o["control"] == "strain" else
-               f"q amplitude {o['q_amplitude']:g} kPa")
-        what = f"{'drained' if o['drained'] else 'undrained'} cyclic triaxial, {amp}, {o['cycles']} cycles"
-    else:
-        what = str(o.get("name") or "path")
-    from ..plot import on_materials
-
-    models = [r.model.label for r in run.results]
-    who = on_materials({r.model.label: r.model.material for r in run.results})
-    starts = {r.model.label: _start_text(r.start) for r in run.results}
-    if len(set(starts.values())) == 1:
-        title = f"{what}\n{who}; {next(iter(starts.values()))}"
-    else:
-        title = f"{what}\n{who}; " + "; ".join(f"{m}: {starts[m]}" for m in models)
-    legend = {}
-    for r in run.results:
-        text = r.model.label
-        if r.stopped is not None:
-            text += f": stopped at {r.stopped.reason}" + (f" in cycle {r.cycle[-1]}" if r.cycle[-1] else "")
-        legend[r.model.label] = text
-    return title, legend
-
-
-def _start_text(start) -> str:
-    sig = start.sigma
-    sa, sr = float(sig[0]), 0.5 * float(sig[1] + sig[2])
-    if abs(sa - sr) <= 1e-9 * max(abs(sa), 1.0) and not any(sig[3:]):
-        return f"e0 = {start.e0:g}, p0 = {sa:g} kPa"
-    return f"e0 = {start.e0:g}, σ_a0 = {sa:g} kPa, σ_r0 = {sr:g} kPa (K0 = {sr / sa:.3g})"
-
-
 def figure(test, run, df, tables, settings):
-    """The figure of a run, in the layout its test declares (with the comparison table as a panel for ``compare``)."""
-    from .. import plot
+    """The figure of a run (:func:`gshlab.studies.figures.lab_figure`: the layout its test declares)."""
+    from ..studies.figures import lab_figure
 
-    values = run.options if hasattr(run, "options") else {}
-    kind = test.figure
-    table = tables.get("metrics")
-    stops = {r.model.label: r.stopped.reason for r in getattr(run, "results", ())
-             if getattr(r, "stopped", None) is not None}
-    if kind in ("axisym", "oedometer", "cyclic"):
-        title, legend = describe(test, run)
-    if kind == "axisym":
-        from ..tests_lab.probes import limit_lines
-
-        shear = plot.shear_frame(run) if test.name == "run" else None
-        if shear is not None:
-            return plot.shear_figure(shear, title, legend, stops)
-        return plot.axisym_figure(df, title, limit_lines(run), legend, table, stops)
-    if kind == "oedometer":
-        return plot.oedometer_figure(df, title, legend, table, stops)
-    if kind == "cyclic":
-        from ..tests_lab.metrics import cycle_metrics
-
-        metrics = tables.get("table")
-        return plot.cyclic_figure(df, cycle_metrics(df) if metrics is None else metrics, title, legend, table, stops)
-    if kind == "dss":
-        from ..tests_lab.dss import describe as describe_dss
-        from ..tests_lab.metrics import GAMMA_DA_LIQUEFIED, RU_LIQUEFIED
-
-        title, legend = describe_dss(run)
-        return plot.dss_figure(df, tables["table"], title, legend, values["control"],
-                               (GAMMA_DA_LIQUEFIED, RU_LIQUEFIED), table, stops)
-    if kind == "moduli":
-        return plot.moduli_figure(df, "small-strain moduli: " + _probe_text(run))
-    if kind == "yield":
-        first = {(r["model"], r["surface"], r["p"]): r["first_at_lode_deg"] for r in run.meta["surfaces"]}
-        return plot.yield_figure(df, run.extras["arrows"], "limit surfaces: " + _probe_text(run), first)
-    if kind == "rates":
-        return plot.rates_figure(df, run.extras["envelopes"], run.extras["states"], run.meta["operators"],
-                                 "rate forms, each envelope "
-                                 "divided by its own stiffness: " + _probe_text(run))
-    if kind == "envelope":
-        from ..studies.figures import envelope_figure
-
-        return envelope_figure(df, settings.get("increment"), _envelope_text(run))
-    raise AssertionError(f"unknown figure layout {kind!r}")
-
-
-def _probe_text(run) -> str:
-    """Material and void ratio of a probe (every model of one probe shares them)."""
-    meta = run.metadata()
-    es = sorted(set(float(x) for x in run.frame()["e"]))
-    return f"{', '.join(meta['models'])} on {meta['material']}, e = {', '.join(f'{x:g}' for x in es)}"
-
-
-def _envelope_text(run) -> str:
-    """The probed state and material of an envelope run."""
-    o = run.options
-    states = {f"σ_a = {env.sigma[0]:g}, σ_r = {0.5 * (env.sigma[1] + env.sigma[2]):g} kPa, e = {env.e:g}"
-              for env in run.envelopes}
-    return f"{', '.join(env.model.label for env in run.envelopes)} on {o['material']} at {'; '.join(sorted(states))}"
+    return lab_figure(test, run, df, tables, settings)
 
 
 # ---------------------------------------------------------------------------------------------- registration
