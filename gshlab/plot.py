@@ -174,11 +174,12 @@ def top_legend(fig, handles, labels, title: str = "", ncol: int = 2, fontsize: f
         top = leg.get_window_extent(renderer).y0 / h
     want = top - 4.0 / h
     rect = [0.0, 0.0, 1.0, want]
-    for _ in range(2):  # tight_layout leaves room for the title on its own: move the rect until the panels meet it
-        fig.tight_layout(rect=rect)
-        reached = max(a.get_tightbbox(renderer).y1 for a in fig.axes if a.get_visible()) / h
-        rect[3] = min(1.0, rect[3] + want - reached)
     fig.tight_layout(rect=rect)
+    # tight_layout leaves room for the title on its own: move the rect so that the panels meet the legend
+    reached = max(a.get_tightbbox(renderer).y1 for a in fig.axes if a.get_visible()) / h
+    if abs(want - reached) * h > 2.0:
+        rect[3] = min(1.0, rect[3] + want - reached)
+        fig.tight_layout(rect=rect)
     place_legends(fig, tuple(rect))
 
 

@@ -314,7 +314,39 @@ def summary_lines(rep: dict) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------- registration
+# ---------------------------------------------------------------------------------------------- report
+@click.command(context_settings=CONTEXT)
+@click.option("--material", default=None, metavar="NAME|MODEL=NAME,...",
+              help="built-in parameter set for every model, or one per model (default: the one that carries every "
+                   "model)")
+@click.option("--model", "-m", "model", multiple=True, metavar="NAME",
+              help="models to compare (repeat or comma-separate); default gsh,vw+igs,kolymbas")
+@click.option("--quick", is_flag=True, help="the reduced campaign (fewer p0, densities and cycles; for CI)")
+@click.option("--out", required=True, metavar="DIR", help="the report folder (new, empty, or an earlier report)")
+@click.option("--quiet", "-q", is_flag=True, help="no progress lines on stderr")
+def report(material, model, quick, out, quiet):
+    """A standard GSH-vs-hypoplasticity campaign on one material, written as DIR/index.html (one self-contained
+    page: figures embedded, the command of every figure, tables with units and provenance), the PNG and CSV of
+    every figure beside it, and DIR/report.json with every number the page quotes (docs/report.md).
+
+    Example: gshlab report --material karlsruhe --out karlsruhe-report
+    """
+    from ..errors import InputError
+    from ..studies.report import DEFAULT_MODELS, ReportError, run_report
+
+    if out.strip() in ("", "-"):
+        raise InputError("--out needs a folder (the report is a folder of files, not one stream)")
+    models = tuple(x.strip() for m in model for x in m.split(",") if x.strip()) or DEFAULT_MODELS
+    say = None if quiet else (lambda text: click.echo(text, err=True))
+    try:
+        run_report(out, material, models, quick, command=command_line(), progress=say)
+    except ReportError as e:
+        click.echo(f"Error: {' '.join(str(e).split())}; what was made is in {out.rstrip('/')}.partial", err=True)
+        sys.exit(1)
+
+
 def register(group: click.Group) -> None:
+    group.add_command(report)
     from ..tests_lab.catalog import CALIBRATABLE, SWEEPABLE, TESTS
 
     @group.group(context_settings=CONTEXT)
