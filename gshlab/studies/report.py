@@ -74,7 +74,7 @@ DENSITY_NAMES = {-0.1: "dense", 0.0: "medium", 0.1: "loose"}
 SENSITIVITY = {"gsh": ("alpha", "lam", "lam1", "c"), "vw": ("phi_c", "hs", "n", "alpha", "beta")}
 #: parameters whose base value may be 0: varied by this much upwards instead of ±step
 ABSOLUTE_STEP = {("gsh", "alpha"): 0.2}
-SENSITIVITY_METRICS = (("phi_peak_deg", "φ_peak", "°"), ("E50", "E50", "MPa"), ("eps_v_end", "ε_v at 20 %", "%"),
+SENSITIVITY_METRICS = (("phi_peak_deg", "φ_peak", "°"), ("E50", "E50", "MPa"), ("eps_v_end", "ε_v at the end", "%"),
                        ("K0_end_of_loading", "K0", "-"), ("N_liq", "cycles to liquefaction", "-"))
 
 
@@ -146,6 +146,10 @@ class Step:
     files: dict  # option -> file name written beside the page
     seconds: float = 0.0
     meta: dict = field(default_factory=dict)
+    kind: str = ""  # lab, compare, sweep, materials
+    test: str = ""
+    given: dict = field(default_factory=dict)  # the options as the lab function took them
+    grid: dict = field(default_factory=dict)
 
     @property
     def text(self) -> str:
@@ -158,16 +162,13 @@ class Report:
 
     def __init__(self, folder: Path, models: tuple, material: str | None, campaign: Campaign, command: str,
                  progress=None):
-        from ..tests_lab.common import model_specs, resolve_materials
-
         self.dir = folder
         self.models = tuple(models)
         self.material = material
         self.campaign = campaign
         self.command = command
         self.progress = progress or (lambda text: None)
-        specs = model_specs(list(models))
-        self.materials, self.start_material = resolve_materials(specs, material)
+        self.materials, self.start_material = resolve(models, material)
         self.numbers: dict = {}
         self.sections: list = []
         self.steps: list[Step] = []
@@ -196,12 +197,15 @@ class Report:
             self._section["items"].append({"kind": "text", "text": p})
 
     def table(self, key: str, title: str, columns: list, rows: list, provenance: str, note: str = "") -> None:
-        """``columns``: (heading, unit); ``rows``: lists of cell texts (numbers made with :meth:`num`)."""
+        """``columns``: (heading, unit) or (heading, unit, "quote") for a column of text quoted from gshlab's own
+        outputs (a parameter's meaning, a source, a note of a run); ``rows``: lists of cell texts (numbers made with
+        :meth:`num`); ``note``: quoted text below the table."""
         for r in rows:
             if len(r) != len(columns):
                 raise ReportError(f"table {key}: a row of {len(r)} cells under {len(columns)} columns")
         self._section["items"].append({"kind": "table", "id": key, "title": title,
-                                       "columns": [{"name": c, "unit": u} for c, u in columns], "rows": rows,
+                                       "columns": [{"name": c[0], "unit": c[1], "quote": len(c) > 2}
+                                                   for c in columns], "rows": rows,
                                        "provenance": provenance, "note": note})
 
     def figure(self, stem: str, caption: str, commands: list, fig=None, data=None, drawn_by: str = "") -> None:
@@ -242,14 +246,16 @@ class Report:
         test = COMPARE[name] if compare else TESTS[name]
         # the figure and its table beside the page, the rest of what the command writes in runs/
         files = {"csv": f"{stem}.csv" if figure else f"runs/{stem}.csv", "json": f"runs/{stem}.json"}
+        outputs = {o.name for o in test.outputs}
         for out_name in test.tables:
-            files[out_name] = f"runs/{stem}_{out_name}.csv"
+            if out_name in outputs:  # a table with an output option of its own (others go to the metadata only)
+                files[out_name] = f"runs/{stem}_{out_name}.csv"
         if figure:
             files["plot"] = f"{stem}.png"
         words = (["compare"] if compare else []) + [name] + command_words(test, given)
         for opt, f in files.items():
             words += [f"--{opt}", f]
-        step = Step(words, files)
+        step = Step(words, files, kind="compare" if compare else "lab", test=name, given=dict(given))
         t0 = time.perf_counter()
         run = test.lab_run(dict(given), "api", command=step.text)
         df, tables, meta = run_outputs(test, run)
@@ -257,7 +263,8 @@ class Report:
             raise ReportError(f"{step.text} failed numerically: {run.stopped}")
         write_csv(df, self.dir / files["csv"])
         for out_name, table in tables.items():
-            write_csv(table, self.dir / files[out_name])
+            if out_name in files:
+                write_csv(table, self.dir / files[out_name])
         write_json(meta, self.dir / files["json"])
         if figure and len(df):
             save(lab_figure(test, run, df, tables, {}), self.dir / files["plot"])
@@ -292,7 +299,7 @@ class Report:
             files["plot"] = f"{stem}.png"
         for opt, f in files.items():
             words += [f"--{opt}", f]
-        step = Step(words, files)
+        step = Step(words, files, kind="sweep", test=name, given=dict(given), grid={k: list(v) for k, v in grid.items()})
         t0 = time.perf_counter()
         res = run_sweep(name, dict(given), [(k, tuple(v)) for k, v in grid.items()], (), None, 0, jobs=1,
                         progress=False, command=step.text, audit=audit, source="api")
@@ -341,6 +348,18 @@ class Report:
         out = {"model": model, "material": self.materials[model]}
         out.update(options)
         return out
+
+
+def resolve(models, material: str | None) -> tuple[dict, str]:
+    """The material of each model of the report and of its start (InputError: a bad name or combination)."""
+    from ..materials import MATERIALS
+    from ..tests_lab.common import model_specs, resolve_materials
+
+    if material is not None:
+        for name in (x.split("=", 1)[-1].strip() for x in material.split(",")):
+            if name not in MATERIALS:
+                raise InputError(f"--material: unknown material {name!r} (known: {', '.join(MATERIALS)})")
+    return resolve_materials(model_specs(list(models)), material)
 
 
 # ---------------------------------------------------------------------------------------------- small helpers
@@ -406,7 +425,7 @@ def materials_section(rep: Report) -> None:
     for name in names:
         data = json.loads(materials_table(name, None, as_json=True))[0]
         step = Step(["materials", name, "--json", ">", f"runs/materials_{name}.json"],
-                    {"stdout": f"runs/materials_{name}.json"})
+                    {"stdout": f"runs/materials_{name}.json"}, kind="materials", test=name)
         (rep.dir / "runs" / f"materials_{name}.json").write_text(json.dumps(data, indent=2) + "\n")
         rep.steps.append(step)
         for model, block in data["models"].items():
@@ -428,7 +447,7 @@ def materials_section(rep: Report) -> None:
              "it; the full source texts follow the table. The models run here: " + ", ".join(
                  f"{m} on {mat}" for m, mat in rep.materials.items()) + ".")
     rep.table("parameters", "Parameter sets", [("material", ""), ("model", ""), ("parameter", ""), ("value", ""),
-                                                ("unit", ""), ("meaning", ""), ("source", "")], rows,
+                                                ("unit", ""), ("meaning", "", "quote"), ("source", "", "quote")], rows,
               "gshlab materials NAME --json (values as stored; units as each model declares them)")
     rep._section["items"].append({"kind": "sources", "sources": [{"name": n, "text": t} for n, t in sources]})
     if repro is not None:
@@ -489,9 +508,13 @@ def drained_section(rep: Report) -> None:
                "model, colour = p0, line style = density (✕ where a run stopped at a named limit).", [sstep], fig,
                data, drawn_by="drawn by the report from the sweep's table")
     fig, data, rows = _phi_figure(rep, res, dens, sstep)
+    from ..tests_lab.catalog import TESTS
+
+    end = rep.num("drained.sweep.axial_strain", 100 * TESTS["triaxial"].option("axial_strain").default, "%", "g",
+                  command=sstep.text)
     rep.figure("phi_peak", "φ_peak against p0 (left, one line per model and density) and against e0 (middle, one "
                "line per model and p0); right: ε_v at the end. Open markers: the run stopped at a named limit before "
-               "ε_a = 20 % (its φ_peak is the largest before the stop).", [sstep], fig, data,
+               f"ε_a = {end} (its φ_peak is the largest before the stop).", [sstep], fig, data,
                drawn_by="drawn by the report from the sweep's summary")
     rep.table("phi_peak", "φ_peak and ε_v at the end of drained triaxial compression", [
         ("model", ""), ("p0", "kPa"), ("e0", "-"), ("φ_peak", "°"), ("ε_a at the peak", "%"), ("ε_v at the end", "%"),
@@ -507,7 +530,7 @@ def drained_section(rep: Report) -> None:
                drawn_by="drawn by the report from the sweep's table")
     fig, data, rows, vwnote = _critical_figure(rep, res, dens, sstep)
     rep.figure("critical_state", "The critical state: the end states of every drained path in e–ln p (filled: the "
-               "run reached ε_a = 20 %, open: it stopped at a named limit), the paths faint, and vw's critical void "
+               f"run reached ε_a = {end}, open: it stopped at a named limit), the paths faint, and vw's critical void "
                "ratio e_c(p) = e_c0 exp[−(3p/h_s)^n] with its bounds e_d(p) and e_i(p). " + vwnote, [sstep], fig,
                data, drawn_by="drawn by the report from the sweep's table and the vw parameters")
     rep.table("critical_state", "End states of drained triaxial compression against vw's e_c(p)", [
@@ -561,7 +584,7 @@ def _point_label(rep: Report, dens: list, e: float) -> str:
 
 
 def _ends(row) -> str:
-    return f"stopped: {row['reason']}" if row.get("status") == "limit" else "ε_a = 20 %"
+    return f"stopped: {row['reason']}" if row.get("status") == "limit" else "the whole path"
 
 
 def _scaling_figure(rep: Report, res, dens: list):
@@ -784,7 +807,8 @@ def undrained_section(rep: Report) -> None:
     rep.section("undrained", "4. Undrained triaxial compression: stress paths and the phase transformation")
     df, tables, meta, run, step = rep.lab("triaxial", rep.given(drained=False, points=c.compare_points), "undrained",
                                           compare=True)
-    rep.figure("undrained", "Undrained (constant-volume) triaxial compression to ε_a = 20 %: effective stress path "
+    strain = rep.num("undrained.axial_strain", 100 * meta["options"]["axial_strain"], "%", "g", command=step.text)
+    rep.figure("undrained", f"Undrained (constant-volume) triaxial compression to ε_a = {strain}: effective stress path "
                "with ○ at the phase transformation (p′ stops falling and rises), q, u and p′ against ε_a. A model that "
                "runs away is held off the others' scale: its curve ends at ▲/▼ where it leaves the panel, the note "
                "above names how far it went. " + _stop_text(rep, "undrained", meta, df, "eps_a", "ε_a", 100, "%"),
@@ -875,8 +899,10 @@ def oedometer_section(rep: Report) -> None:
     df, tables, meta, run, step = rep.lab("oedometer", rep.given(sigma0=(100.0, 50.0), sigma_max=c.sigma_max,
                                                                  unload_to=100.0, points=60), "oedometer",
                                           compare=True)
-    rep.figure("oedometer", f"Oedometric loading from σ_a = 100 kPa (K0 = 0.5) to "
-               f"{rep.num('oedometer.sigma_max', c.sigma_max, 'kPa', 'g')} and unloading to 100 kPa: e–log σ_a and "
+    rep.figure("oedometer", f"Oedometric loading from σ_a = {rep.num('oedometer.sig_a0', 100.0, 'kPa', 'g')} "
+               f"(K0 = {rep.num('oedometer.K0_start', 0.5, '', 'g')}) to "
+               f"{rep.num('oedometer.sigma_max', c.sigma_max, 'kPa', 'g')} and unloading to "
+               f"{rep.num('oedometer.unload_to', 100.0, 'kPa', 'g')}: e–log σ_a and "
                "K0 = σ_r/σ_a. " + _stop_text(rep, "oedometer", meta, df, "sig_a", "σ_a", 1, "kPa"), [step])
     _metrics_table(rep, "oedometer.metrics", "Oedometer: the comparison metrics (K0, C_c, C_s)", tables["metrics"],
                    step)
@@ -890,12 +916,13 @@ def small_strain_section(rep: Report) -> None:
     res, sstep = rep.sweep("dss", given, {"gamma_amplitude": list(c.amplitudes)}, "small_strain_sweep", figure=False,
                            table=True)
     first = res.frame.groupby("model", sort=False).head(1)
-    sig_v, sig_h = float(first["sig_v"].iloc[0]), float(first["sig_h"].iloc[0])
+    sig_v, sig_h = (float(f"{float(first[k].iloc[0]):.10g}") for k in ("sig_v", "sig_h"))  # no round-off digits
     mdf, _, mmeta, _, mstep = rep.lab("moduli", rep.given(sigma_v=(sig_v,), sigma_h=(sig_h,)), "moduli",
                                       figure=False)
     fig, data, rows = _decay_figure(rep, res, mdf, sstep, mstep)
+    amps = ", ".join(rep.num(f"small.amplitude.{i}", a, "", "g", command=sstep.text) for i, a in enumerate(c.amplitudes))
     rep.figure("stiffness_decay", "Strain-controlled drained cyclic simple shear at γ amplitudes "
-               f"{', '.join(fmt(a, 'g') for a in c.amplitudes)} ({c.small_cycles} cycles each, σ_v0 = "
+               f"{amps} ({rep.num('small.cycles', c.small_cycles, '', 'g', command=sstep.text)} cycles each, σ_v0 = "
                f"{rep.num('small.sig_v0', sig_v, 'kPa', 'g')}, K0 = {rep.num('small.K0', sig_h / sig_v, '', '.3g')}): "
                "secant G_sec = Δτ/Δγ of the first and the last whole loop over G0 = G_vh of `gshlab moduli` at the "
                "start state, the damping ratio of those loops, and the volumetric strain accumulated per cycle. "
@@ -907,7 +934,9 @@ def small_strain_section(rep: Report) -> None:
         f"{sstep.text} (its per-cycle table), G0 from {mstep.text}")
     df, tables, meta, run, step = rep.lab("cyclic", rep.given(amplitude=1e-4, cycles=c.pore_cycles), "pore_pressure",
                                           compare=True)
-    rep.figure("pore_pressure", f"Undrained cyclic triaxial at ε_a amplitude 1e-4, {c.pore_cycles} cycles: loops, "
+    rep.figure("pore_pressure", f"Undrained cyclic triaxial at ε_a amplitude "
+               f"{rep.num('pore.amplitude', 1e-4, '', 'g', command=step.text)}, "
+               f"{rep.num('pore.cycles', c.pore_cycles, '', 'g', command=step.text)} cycles: loops, "
                "stress path and p′ at the end of each cycle (the pore pressure accumulated per cycle is the fall of "
                "p′). " + _stop_text(rep, "pore", meta, df, "cycle", "cycle", 1, ""), [step])
     _metrics_table(rep, "pore.metrics", "Undrained cycles: the comparison metrics", tables["metrics"], step)
@@ -991,15 +1020,22 @@ def dss_section(rep: Report) -> None:
     c = rep.campaign
     rep.section("dss", "7. Direct simple shear: monotonic and the CSR–N curve")
     df, tables, meta, run, step = rep.lab("dss", rep.given(points=c.compare_points), "dss", compare=True)
-    rep.figure("dss", "Drained monotonic simple shear to γ = 20 %: τ–γ, the stress path, ε_v–γ and the mobilised "
+    gmax = rep.num("dss.gamma_max", 100 * meta["options"]["gamma_max"], "%", "g", command=step.text)
+    rep.figure("dss", f"Drained monotonic simple shear to γ = {gmax}: τ–γ, the stress path, ε_v–γ and the mobilised "
                "friction. " + _stop_text(rep, "dss", meta, df, "gamma", "γ", 100, "%") + " A curve of a few rows "
                "carries a marker at each.", [step])
     _metrics_table(rep, "dss.metrics", "Monotonic simple shear: the comparison metrics", tables["metrics"], step)
     res, sstep = rep.sweep("dss", rep.given(drained=False, cyclic=True, cycles=c.liquefaction_cycles),
                            {"csr": list(c.csr)}, "csr_n")
-    rep.figure("csr_n", f"Undrained cyclic simple shear at CSR = {', '.join(fmt(x, 'g') for x in c.csr)}, up to "
-               f"{c.liquefaction_cycles} cycles: γ_DA per cycle of every point (left) and the cycles to liquefaction "
-               "(γ_DA ≥ 3.75 % or r_u ≥ 0.95) against CSR; open markers: not liquefied in the cycles run, or "
+    from ..tests_lab.metrics import GAMMA_DA_LIQUEFIED, RU_LIQUEFIED
+
+    csrs = ", ".join(rep.num(f"csr_n.csr.{i}", x, "", "g", command=sstep.text) for i, x in enumerate(c.csr))
+    rep.figure("csr_n", f"Undrained cyclic simple shear at CSR = {csrs}, up to "
+               f"{rep.num('csr_n.cycles', c.liquefaction_cycles, '', 'g', command=sstep.text)} cycles: γ_DA per "
+               "cycle of every point (left) and the cycles to liquefaction (γ_DA ≥ "
+               f"{rep.num('csr_n.gamma_da_criterion', 100 * GAMMA_DA_LIQUEFIED, '%', 'g', metric='gamma_da_criterion')}"
+               f" or r_u ≥ {rep.num('csr_n.r_u_criterion', RU_LIQUEFIED, '', 'g', metric='r_u_criterion')}) against "
+               "CSR; open markers: not liquefied in the cycles run, or "
                "stopped at a named limit (the note says which).", [sstep])
     rows = []
     for _, r in res.summary.sort_values(["model", "csr"]).iterrows():
@@ -1017,82 +1053,88 @@ def dss_section(rep: Report) -> None:
 
 # ---------------------------------------------------------------------------------------------- 8 surfaces
 def surfaces_section(rep: Report) -> None:
-    import pandas as pd
-
     c = rep.campaign
-    rep.section("surfaces", "8. Surfaces and flow: the flow surface, the bound surface and the rate forms")
-    frames, steps = [], []
-    for p in c.yield_p:
-        df, _, meta, run, step = rep.lab("yield", rep.given(p0=p, lode_angles=25), f"yield_p{fmt(p, 'g')}",
-                                         figure=(p == 100.0 or p == c.yield_p[0]))
-        frames.append(df.assign(p_level=p))
-        steps.append(step)
-    first = next(s for s in steps if "plot" in s.files)
-    rep.figure(first.files["plot"][:-4], "Limit surfaces in the deviatoric plane with the flow directions there, and "
-               "over the Lode angle the Mohr–Coulomb angle, the angle of the flow direction to the surface's normal (0 "
-               "= associated) and the dilatancy −dε_v/dε_q at the limit. GSH's surface here is its energy's "
-               "stability cone (σ_s/P = √(2A/B)); hypoplasticity's is the bound surface |L⁻¹:N| = 1.", [first])
-    y = pd.concat(frames, ignore_index=True)
-    fig, data, rows = _phi_p_figure(rep, y, steps)
-    rep.figure("phi_against_p", "φ in triaxial compression (Lode 0°) and extension (60°) on each model's limit "
-               "surface against the mean stress p, and the flow angle to the normal there.", steps, fig, data,
-               drawn_by="drawn by the report from the tables of the yield commands")
-    rep.table("limit_surfaces", "The limit surfaces in compression and extension", [
+    rep.section("surfaces", "8. Surfaces and flow: the stability cone, the flow surface, the bound surface and the "
+                "rate forms")
+    df, _, meta, run, step = rep.lab("yield", rep.given(p0=tuple(c.yield_p), lode_angles=25), "yield")
+    rep.figure("yield", "The limit surfaces in the deviatoric plane at p = " + ", ".join(
+        rep.num(f"surfaces.p.{i}", p, "", "g") for i, p in enumerate(c.yield_p)) + " kPa with the flow directions "
+        "on them, and against p the Mohr–Coulomb angle, the angle of the flow direction to the surface's normal "
+        "(0 = associated) and the dilatancy −dε_v/dε_q there. GSH has two surfaces: its energy's stability cone "
+        "σ_s/P = √(2A/B) (elastic flow, associated) and the stationary-T_g flow surface |b|_ε = 1 (b = H⁻¹Λ), the "
+        "analogue of hypoplasticity's bound surface |L⁻¹:N| = 1; open markers: another surface comes first there.",
+        [step])
+    rows = []
+    for rec in meta["surfaces"]:
+        model, surface, p = rec["model"], rec["surface"], float(rec["p"])
+        key = f"surfaces.{model}.{surface}.p={fmt(p, 'g')}"
+        src = dict(command=step.text, model=model, surface=surface, p=p)
+        g = df[(df["model"] == model) & (df["surface"] == surface) & (df["p"] == p)]
+        first = ("everywhere" if len(rec["first_at_lode_deg"]) == len(g) and len(g) else
+                 "nowhere" if not rec["first_at_lode_deg"] else "at some Lode angles")
+        if not len(g):
+            rows.append([model, surface, rep.num(f"{key}.p", p, "", "g", **src), "—", "—", "—", "—", "—", "—",
+                         rec["note"] or "no rows"])
+            continue
+        tc, te = g.iloc[0], g.iloc[-1]
+        rows.append([model, surface, rep.num(f"{key}.p", p, "", "g", **src),
+                     rep.num(f"{key}.phi_tc", tc["phi_mc_deg"], "", ".2f", metric="phi_mc_deg", lode_deg=0.0, **src),
+                     rep.num(f"{key}.phi_te", te["phi_mc_deg"], "", ".2f", metric="phi_mc_deg", lode_deg=60.0,
+                             **src),
+                     rep.num(f"{key}.flow_tc", tc["flow_angle_deg"], "", ".3g", metric="flow_angle_deg",
+                             lode_deg=0.0, **src),
+                     rep.num(f"{key}.flow_te", te["flow_angle_deg"], "", ".3g", metric="flow_angle_deg",
+                             lode_deg=60.0, **src),
+                     rep.num(f"{key}.dilatancy_tc", tc["dilatancy"], "", "+.3g", metric="dilatancy", lode_deg=0.0,
+                             **src), first, rec["note"]])
+    rep.table("limit_surfaces", f"The limit surfaces in triaxial compression (tc, Lode "
+              f"{rep.num('surfaces.lode_tc', 0.0, '°', 'g')}) and extension (te, "
+              f"{rep.num('surfaces.lode_te', 60.0, '°', 'g')})", [
         ("model", ""), ("surface", ""), ("p", "kPa"), ("φ_tc", "°"), ("φ_te", "°"), ("flow angle tc", "°"),
-        ("flow angle te", "°"), ("dilatancy tc", "-")], rows, "; ".join(s.text for s in steps))
+        ("flow angle te", "°"), ("dilatancy tc", "-"), ("reached first", ""), ("note", "", "quote")], rows,
+        f"{step.text} (its table and the JSON's surfaces)")
+    gsh = [m for m in rep.models if m.split("+")[0] == "gsh"]
+    partners = list(dict.fromkeys(m.split("+")[0] for m in rep.models if m.split("+")[0] in ("vw", "kolymbas")))
+    if gsh and partners:
+        models = ",".join(gsh + partners)
+        given = {"model": models}
+        if rep.material:
+            given["material"] = rep.material if "=" not in rep.material else ",".join(
+                f"{m.split('+')[0]}={x}" for m, x in rep.materials.items())
+        rdf, _, rmeta, _, rstep = rep.lab("rates", given, "rates")
+        rep.figure("rates", "The rate forms side by side at matched states (stress and e): GSH at stationary T_g "
+                   "is σ̇ = H:D + Λ|D|_ε, hypoplasticity σ̇ = L:D + N|D|; each state's response envelope divided by "
+                   "its own stiffness, ✕ the |D| term, the angles between the operators and the distances "
+                   "|H⁻¹Λ|_ε, |L⁻¹N| to the limit surfaces (1: on the surface)." + (
+                       " The partner of vw+igs is vw: intergranular strain at h = 0 makes the rate form linear in D."
+                       if any("+igs" in m for m in rep.models) else ""), [rstep])
+        rows = []
+        for _, r in rdf.iterrows():
+            key = f"rates.{r['model']}.{r['partner']}.state{int(r['state'])}"
+            src = dict(command=rstep.text, model=r["model"], partner=r["partner"], state=int(r["state"]))
+            rows.append([r["model"], r["partner"], rep.num(f"{key}.sig_a", r["sig_a"], "", "g", **src),
+                         rep.num(f"{key}.sig_r", r["sig_r"], "", "g", **src),
+                         rep.num(f"{key}.angle_H_L", r["angle_H_L_deg"], "", ".3g", metric="angle_H_L_deg", **src),
+                         rep.num(f"{key}.ratio_H_L", r["ratio_H_L"], "", ".3g", metric="ratio_H_L", **src),
+                         rep.num(f"{key}.angle_Lambda_N", r["angle_Lambda_N_deg"], "", ".3g",
+                                 metric="angle_Lambda_N_deg", **src),
+                         rep.num(f"{key}.ratio_Lambda_N", r["ratio_Lambda_N"], "", ".3g", metric="ratio_Lambda_N",
+                                 **src),
+                         rep.num(f"{key}.norm_Hinv_Lambda", r["norm_Hinv_Lambda"], "", ".3g",
+                                 metric="norm_Hinv_Lambda", **src),
+                         rep.num(f"{key}.norm_Linv_N", r["norm_Linv_N"], "", ".3g", metric="norm_Linv_N", **src),
+                         rep.num(f"{key}.residual_decomposition", r["residual_decomposition"], "", ".2g",
+                                 metric="residual_decomposition", **src)])
+        rep.table("rates", "The rate forms at matched states (e = the material's)", [
+            ("GSH", ""), ("partner", ""), ("σ_a", "kPa"), ("σ_r", "kPa"), ("∠(H, L)", "°"), ("|H|/|L|", "-"),
+            ("∠(Λ, N)", "°"), ("|Λ|/|N|", "-"), ("|H⁻¹Λ|_ε", "-"), ("|L⁻¹N|", "-"), ("decomposition residual", "-")],
+            rows, f"{rstep.text} (its table; docs/rates.md says what each number means)")
+    else:
+        rep.text("The rate forms are compared only with GSH and a hypoplastic model among the models of the report.")
     df, _, meta, run, estep = rep.lab("envelope", rep.given(sigma0=(200.0, 100.0)), "envelope")
-    rep.figure("envelope", "Response envelopes at σ_a = 200, σ_r = 100 kPa: the stress reached by strain increments "
-               "of one size in every direction of the Rendulic plane — each theory's rate form drawn as a curve.",
-               [estep])
-    rep.text("GSH's flow surface |b|_ε = 1 (b = H⁻¹Λ) and the rate forms side by side (H vs L, Λ vs N; `gshlab "
-             "rates`) are not in this version of gshlab: the section shows GSH's stability cone only.")
-
-
-def _phi_p_figure(rep: Report, y, steps: list):
-    import pandas as pd
-
-    from ..plot import _legend, _plt, place_legends
-
-    plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.4))
-    rows, data = [], []
-    surface_of = {"gsh": "stability"}
-    models = list(dict.fromkeys(y["model"]))
-    for k, model in enumerate(models):
-        st = _style(model, k)
-        surface = y[y["model"] == model]["surface"].iloc[0] if "surface" in y else surface_of.get(
-            model.split("+")[0], "bound")
-        pts = []
-        for p, g in y[y["model"] == model].groupby("p_level", sort=True):
-            tc, te = g.iloc[0], g.iloc[-1]
-            step = steps[sorted(set(y["p_level"])).index(p)]
-            key = f"surfaces.{model}.{surface}.p={fmt(p, 'g')}"
-            src = dict(command=step.text, model=model, p=float(p))
-            pts.append((p, tc["phi_mc_deg"], te["phi_mc_deg"], tc["flow_angle_deg"], te["flow_angle_deg"]))
-            rows.append([model, surface, rep.num(f"{key}.p", p, "", "g", **src),
-                         rep.num(f"{key}.phi_tc", tc["phi_mc_deg"], "", ".2f", metric="phi_mc_deg", lode=0.0, **src),
-                         rep.num(f"{key}.phi_te", te["phi_mc_deg"], "", ".2f", metric="phi_mc_deg", lode=60.0, **src),
-                         rep.num(f"{key}.flow_tc", tc["flow_angle_deg"], "", ".3g", metric="flow_angle_deg", **src),
-                         rep.num(f"{key}.flow_te", te["flow_angle_deg"], "", ".3g", **src),
-                         rep.num(f"{key}.dilatancy_tc", tc["dilatancy"], "", "+.3g", metric="dilatancy", **src)])
-            data.append({"model": model, "surface": surface, "p": p, "phi_tc_deg": tc["phi_mc_deg"],
-                         "phi_te_deg": te["phi_mc_deg"], "flow_angle_tc_deg": tc["flow_angle_deg"],
-                         "flow_angle_te_deg": te["flow_angle_deg"]})
-        ps = [x[0] for x in pts]
-        ax[0].plot(ps, [x[1] for x in pts], marker="o", label=f"{model} ({surface}), compression", **st)
-        ax[0].plot(ps, [x[2] for x in pts], marker="s", ls="--", label=f"{model} ({surface}), extension", **st)
-        ax[1].plot(ps, [x[3] for x in pts], marker="o", label=f"{model}, compression", **st)
-        ax[1].plot(ps, [x[4] for x in pts], marker="s", ls="--", label=f"{model}, extension", **st)
-    ax[0].set(xscale="log", xlabel="mean stress p [kPa] (log)", ylabel="Mohr–Coulomb angle φ [°]",
-              title="φ on the limit surface against p")
-    ax[1].set(xscale="log", xlabel="mean stress p [kPa] (log)", ylabel="flow angle to the normal [°]",
-              title="flow direction (0 = associated)")
-    for a in ax:
-        a.grid(True, alpha=0.3, which="both")
-        _legend(a, fontsize=7)
-    fig.tight_layout()
-    place_legends(fig)
-    return fig, pd.DataFrame(data), rows
+    rep.figure("envelope", f"Response envelopes at σ_a = {rep.num('envelope.sig_a', 200.0, '', 'g', command=estep.text)}, "
+               f"σ_r = {rep.num('envelope.sig_r', 100.0, 'kPa', 'g', command=estep.text)}: the stress reached by strain increments "
+               "of one size in every direction of the Rendulic plane — each theory's rate form as a curve.", [estep])
 
 
 # ---------------------------------------------------------------------------------------------- 9 sensitivity
@@ -1145,11 +1187,14 @@ def sensitivity_section(rep: Report) -> None:
             results[(label, name)] = (values, v, out)
     fig, rows = _tornado(rep, results)
     rep.figure("sensitivity", "One-at-a-time sensitivity: the change of each metric when one parameter moves from "
-               f"its value to the low and the high value of the table (±{fmt(100 * c.step, 'g')} %; GSH's α, whose "
-               f"base is 0, by +{fmt(ABSOLUTE_STEP[('gsh', 'alpha')], 'g')}). Drained triaxial compression at the "
-               f"material's p0 = 100 kPa and e0 (φ_peak, E50, ε_v at 20 %), oedometer to 400 kPa (K0), undrained "
-               f"cyclic simple shear at CSR = {fmt(c.sensitivity_csr, 'g')} (cycles to liquefaction: a run that "
-               "does not liquefy counts as the cycles it ran, hatched).", steps, fig,
+               f"its value to the low and the high value of the table (±{rep.num('sensitivity.step', 100 * c.step, '%', 'g')}; "
+               "GSH's α, whose base is 0, by "
+               f"+{rep.num('sensitivity.alpha_step', ABSOLUTE_STEP[('gsh', 'alpha')], '', 'g')}). Drained triaxial "
+               f"compression at p0 = {rep.num('sensitivity.p0', 100.0, 'kPa', 'g')} and the material's e0 (φ_peak, "
+               f"E50, ε_v at the end), the oedometer to {rep.num('sensitivity.sigma_max', 400.0, 'kPa', 'g')} (K0), "
+               f"undrained cyclic simple shear at CSR = {rep.num('sensitivity.csr', c.sensitivity_csr, '', 'g')} "
+               "(cycles to liquefaction: a run that does not liquefy counts as the cycles it ran, hatched).", steps,
+               fig,
                _tornado_data(results), drawn_by="drawn by the report from the sweeps' summaries")
     rep.table("sensitivity", "One-at-a-time sensitivity: each metric at the low, base and high value", [
         ("model", ""), ("parameter", ""), ("values low / base / high", "")] +
@@ -1259,7 +1304,7 @@ def audit_section(rep: Report, seconds: float, cpu: float) -> None:
     for i, ((model, effect), r) in enumerate(sorted(by.items())):
         rows.append([model, effect, rep.num(f"audit.{model}.{effect}", r["estimate"], "", ".2g",
                                             command=r["command"], metric=f"dropped.{effect}", model=model),
-                     r["command"]])
+                     f"`{r['command']}`"])
     rep.text("After every run gshlab estimates what each effect it left out would have changed: the largest relative "
              "change of the stress path a rerun with the effect would show (docs/effects.md). The table gives, per "
              "model and effect, the largest estimate over the single-run commands of this report, and the command "
@@ -1268,14 +1313,16 @@ def audit_section(rep: Report, seconds: float, cpu: float) -> None:
         ("model", ""), ("effect left out", ""), ("largest estimated change", "-"), ("in", "")], rows,
         "the runs' metadata (--json: runs[].dropped)")
     warnings = list(dict.fromkeys(r["warning"] for r in rep.audit_rows if r["warning"]))
-    rep._section["items"].append({"kind": "list", "title": f"Warnings of the commands ({len(warnings)})",
+    rep._section["items"].append({"kind": "list", "title": "Warnings of the commands "
+                                  f"({rep.num('audit.warnings', len(warnings), '', 'g')})",
                                   "items": warnings})
     n_runs = sum(len(s.meta.get("runs", [])) or s.meta.get("runs", 0) if isinstance(s.meta.get("runs"), list)
                  else int(s.meta.get("runs", 0) or 0) for s in rep.steps)
-    rows = [[s.text, rep.num(f"cost.{i}", s.seconds, "", ".3g", timing=True)] for i, s in enumerate(rep.steps)]
+    rows = [[f"`{s.text}`", rep.num(f"cost.{i}", s.seconds, "", ".3g", timing=True)] for i, s in enumerate(rep.steps)]
     rep.text(f"The whole report took {rep.num('cost.seconds', seconds, 's', '.3g', timing=True)} of wall time "
-             f"({rep.num('cost.cpu_seconds', cpu, 's', '.3g', timing=True)} of CPU) for {len(rep.steps)} commands "
-             f"and {rep.num('cost.runs', n_runs, '', 'g')} runs, on {os.cpu_count()} cores; the numbers of the other "
+             f"({rep.num('cost.cpu_seconds', cpu, 's', '.3g', timing=True)} of CPU) for "
+             f"{rep.num('cost.commands', len(rep.steps), '', 'g')} commands and {rep.num('cost.runs', n_runs, '', 'g')} "
+             f"runs, on {rep.num('cost.cores', os.cpu_count() or 1, '', 'g', timing=True)} cores; the numbers of the other "
              "sections do not depend on it (a rerun gives the same).")
     rep.table("cost", "The cost of each command (wall time, this process)", [("command", ""), ("seconds", "s")],
               rows, "measured by the report around each command")
@@ -1304,6 +1351,10 @@ nav ol{columns:2}
 """
 
 
+#: a table cell that holds a number (right-aligned)
+NUMERIC_CELL = re.compile(r"[−+\-]?\d[\d.,·^+\-−]*( / [−+\-]?\d[\d.,·^+\-−]*)*")
+
+
 def _esc(text: str) -> str:
     """Text for the page: escaped, with `code` spans."""
     parts = str(text).split("`")
@@ -1327,7 +1378,8 @@ def render_html(report: dict, folder: Path) -> str:
     out.append("</ol></nav>")
     fig_no = table_no = 0
     for s in report["sections"]:
-        out.append(f'<section id="{s["id"]}"><h2>{html.escape(s["title"])}</h2>')
+        out.append(f'<section id="{s["id"]}"><h2><span class="label">{html.escape(s["title"].split(" ", 1)[0])}'
+                   f'</span> {html.escape(s["title"].split(" ", 1)[1])}</h2>')
         for item in s["items"]:
             kind = item["kind"]
             if kind == "text":
@@ -1339,7 +1391,7 @@ def render_html(report: dict, folder: Path) -> str:
                 drawn = f" ({_esc(item['drawn_by'])})" if item["drawn_by"] else ""
                 out.append(f'<figure id="fig-{fig_no}"><img src="data:image/png;base64,{data}" '
                            f'alt="figure {fig_no}: {html.escape(item["file"])}">'
-                           f"<figcaption><b>Figure {fig_no}.</b> {_esc(item['caption'])} "
+                           f"<figcaption><b class=\"label\">Figure {fig_no}.</b> {_esc(item['caption'])} "
                            f'Files: <a href="{item["file"]}">{item["file"]}</a>, <a href="{item["csv"]}">'
                            f"{item['csv']}</a>. Command{'s' if len(item['commands']) > 1 else ''}{drawn}:"
                            f"{cmds}</figcaption></figure>")
@@ -1349,23 +1401,25 @@ def render_html(report: dict, folder: Path) -> str:
                                                                    c["unit"] != "-" else "") + "</th>"
                                for c in item["columns"])
                 body = []
+                quote = [c.get("quote") for c in item["columns"]]
                 for r in item["rows"]:
-                    cells = "".join(f'<td class="num">{_esc(x)}</td>' if re.fullmatch(r"[−+\-\d.·^ /a-z()%]*\d[^ ]*",
-                                                                                     str(x)) else f"<td>{_esc(x)}</td>"
-                                    for x in r)
+                    cells = "".join(f'<td class="quote">{_esc(x)}</td>' if q else
+                                    f'<td class="num">{_esc(x)}</td>' if NUMERIC_CELL.fullmatch(str(x)) else
+                                    f"<td>{_esc(x)}</td>" for x, q in zip(r, quote))
                     body.append(f"<tr>{cells}</tr>")
-                out.append(f'<table id="{item["id"]}"><caption>Table {table_no}. {html.escape(item["title"])}'
-                           f"</caption><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>")
-                out.append(f'<p class="prov">Provenance: {_esc(item["provenance"])}</p>')
+                out.append(f'<table id="{item["id"]}"><caption><span class="label">Table {table_no}.</span> '
+                           f"{html.escape(item['title'])}</caption><thead><tr>{head}</tr></thead>"
+                           f"<tbody>{''.join(body)}</tbody></table>")
+                out.append(f'<p class="prov">Provenance: <span class="quote">{_esc(item["provenance"])}</span></p>')
                 if item.get("note"):
-                    out.append(f'<p class="note">{_esc(item["note"])}</p>')
+                    out.append(f'<p class="note quote">{_esc(item["note"])}</p>')
             elif kind == "sources":
                 out.append('<div class="sources"><p><b>Sources of the parameter sets</b></p>' + "".join(
                     f"<p><b>{html.escape(x['name'])}</b>: {html.escape(x['text'])}</p>" for x in item["sources"])
                     + "</div>")
             elif kind == "list":
                 out.append(f"<p><b>{html.escape(item['title'])}</b></p><ul>" +
-                           "".join(f"<li>{_esc(x)}</li>" for x in item["items"]) + "</ul>")
+                           "".join(f'<li class="quote">{_esc(x)}</li>' for x in item["items"]) + "</ul>")
         out.append("</section>")
     out.append(f"<p class=\"note\">All commands of this report: <a href=\"commands.txt\">commands.txt</a>.</p>"
                "</body></html>")
@@ -1418,16 +1472,11 @@ def run_report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bo
     ``model``: model specs (default gsh, vw+igs, kolymbas); ``material``: NAME or MODEL=NAME,...; ``quick``: the
     reduced campaign; ``sections``: names of the sections to run (all by default; the audit and the cost always)."""
     from ..io import write_json
-    from ..materials import MATERIALS
     from ..tests_lab.common import parse_models
 
     out = Path(out)
     models = tuple(parse_models(model))
-    if material is not None:
-        items = [x.split("=", 1)[-1].strip() for x in material.split(",")]
-        for name in items:
-            if name not in MATERIALS:
-                raise InputError(f"--material: unknown material {name!r} (known: {', '.join(MATERIALS)})")
+    resolve(models, material)  # bad names and combinations refused before anything is written
     check_out(out)
     campaign = QUICK if quick else FULL
     words = ["report"] + (["--material", material] if material else []) + (
@@ -1457,11 +1506,14 @@ def run_report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bo
             "models": list(models), "materials": rep.materials, "options": {
                 "material": material, "model": list(models), "quick": quick},
             "sections": rep.sections, "numbers": rep.numbers,
-            "commands": [{"command": s.text, "words": s.words, "files": s.files,
-                          "seconds": s.seconds} for s in rep.steps]}
+            "commands": [{"command": s.text, "words": s.words, "files": s.files, "kind": s.kind, "test": s.test,
+                          "options": s.given, "grid": s.grid, "seconds": s.seconds} for s in rep.steps]}
         write_json(report, tmp / "report.json")
         (tmp / "commands.txt").write_text("".join(s.text + "\n" for s in rep.steps))
         (tmp / "index.html").write_text(render_html(report, tmp), encoding="utf-8")
+    except InputError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     except BaseException:
         partial = out.with_name(out.name + ".partial")
         if partial.exists():
