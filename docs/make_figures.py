@@ -335,9 +335,47 @@ def more(out: Path, tmp: Path) -> dict:
     return {"command": f"gshlab {mono}; gshlab {liq}", "numbers": n, "caption": caption}
 
 
+#: the report's figures shown in its thumbnail, in this order
+REPORT_THUMBNAILS = ("triaxial.png", "phi_peak.png", "critical_state.png", "undrained.png", "yield.png",
+                     "sensitivity.png")
+
+
+def report(out: Path, tmp: Path) -> dict:
+    """The one-page report: `gshlab report --quick` run here, and a thumbnail of six of its figures."""
+    from PIL import Image
+
+    cmd = f"report --material {SAND} --quick -q --out {tmp}/report"
+    gshlab(cmd, out)
+    rep = json.loads((tmp / "report" / "report.json").read_text())
+    items = [i for s in rep["sections"] for i in s["items"]]
+    figures = [i for i in items if i["kind"] == "figure"]
+    tables = [i for i in items if i["kind"] == "table"]
+    tiles = [Image.open(tmp / "report" / name).convert("RGB") for name in REPORT_THUMBNAILS]
+    width = 600
+    tiles = [t.resize((width, round(t.height * width / t.width)), Image.LANCZOS) for t in tiles]
+    row_h = [max(tiles[k].height, tiles[k + 1].height, tiles[k + 2].height) for k in (0, 3)]
+    sheet = Image.new("RGB", (3 * width + 40, sum(row_h) + 30), "white")
+    for k, t in enumerate(tiles):
+        sheet.paste(t, (10 + (k % 3) * (width + 10), 10 + (row_h[0] + 10 if k >= 3 else 0)))
+    with open(out / "report.png", "wb") as fh:
+        sheet.save(fh, format="PNG", optimize=True)
+    n = {"figures": f"{len(figures)}", "tables": f"{len(tables)}", "numbers": f"{len(rep['numbers'])}",
+         "commands": f"{len(rep['commands'])}", "sections": f"{len(rep['sections'])}"}
+    shown = ", ".join(name.removesuffix(".png").replace("_", " ") for name in REPORT_THUMBNAILS)
+    caption = (
+        f"`gshlab report --material {SAND} --out {SAND}-report` runs the standard GSH-vs-hypoplasticity campaign on "
+        f"one material and writes one self-contained page, `index.html` ([docs/report.md](docs/report.md)): here six "
+        f"of the {n['figures']} figures of its quick campaign (`--quick`, as CI runs it: {shown}), which has "
+        f"{n['sections']} sections, {n['tables']} tables and {n['commands']} commands; every figure names the "
+        f"command that makes it, and `report.json` holds all {n['numbers']} numbers the page quotes, each with the "
+        "command and metric it comes from.")
+    return {"command": f"gshlab {cmd.replace(f'{tmp}/', '')}", "numbers": n, "caption": caption}
+
+
 #: file -> how it is made; the captions of the README's "What it shows", in its order
 FIGURES = {"triaxial_gsh_vw.png": triaxial, "undrained_gsh_vw.png": undrained, "limit_surfaces.png": limit_surfaces,
-           "rates.png": rates, "small_cycles.png": small_cycles, "dss_csr_n.png": csr_n, "more": more}
+           "rates.png": rates, "small_cycles.png": small_cycles, "dss_csr_n.png": csr_n, "report.png": report,
+           "more": more}
 
 
 def _minus(text: str) -> str:

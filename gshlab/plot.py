@@ -961,6 +961,7 @@ def csr_n_axes(ax, points: list[dict]) -> None:
     the right and its note ("not liquefied in 20 cycles", or the limit it stopped at): never dropped."""
     groups = list(dict.fromkeys(p["group"] for p in points))
     seen: dict = {}  # groups of one model share its colour and differ in line and marker
+    notes: dict = {}  # csr -> the notes of the open points there (stacked, so that none covers another)
     for k, name in enumerate(groups):
         pts = sorted((p for p in points if p["group"] == name), key=lambda p: p["csr"])
         model = pts[0]["model"]
@@ -976,7 +977,12 @@ def csr_n_axes(ax, points: list[dict]) -> None:
             ax.plot([n], [p["csr"]], marker="osD^"[j % 4], ms=6, mfc="white", ls="none", **st)
             ax.annotate("", xy=(1.6 * n, p["csr"]), xytext=(n, p["csr"]),
                         arrowprops=dict(arrowstyle="->", color=st["color"], lw=1.0))
-            ax.annotate(p["note"], xy=(1.7 * n, p["csr"]), fontsize=7, va="center", color=st["color"])
+            notes.setdefault(round(p["csr"], 9), []).append((n, p["note"], st["color"]))
+    for csr, here in notes.items():  # one line per note at a CSR, around it, from the rightmost arrow on
+        right = max(n for n, _, _ in here)
+        for k, (n, note, colour) in enumerate(here):
+            ax.annotate(note, xy=(1.7 * right, csr), xytext=(0, 8.5 * (k - (len(here) - 1) / 2)),
+                        textcoords="offset points", fontsize=7, va="center", color=colour)
     ax.set_xscale("log")
     ax.set(xlabel="cycles to liquefaction N_liq (log)", ylabel="cyclic stress ratio CSR = τ_a/σ_v0 [-]")
     n_max = max([p["N_liq"] if p["liquefied"] else p["cycles_done"] for p in points] + [1])

@@ -188,7 +188,7 @@ class Report:
 
     # -------------------------------------------------------------------------------------- sections
     def section(self, key: str, title: str):
-        self._section = {"id": key, "title": title, "items": [], "seconds": 0.0}
+        self._section = {"id": key, "title": title, "items": []}
         self.sections.append(self._section)
         return self._section
 
@@ -848,15 +848,22 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
     rows, data = [], []
     qmax = 3.0 * max(p0s)  # the panels show q up to 3 p0_max: beyond, a path ends at ▲ (runaways)
     for j, model in enumerate(models):
-        for (p0, e0), h in res.frame[res.frame["model"] == model].groupby(["p0", "e0"], sort=True):
+        mine = res.frame[res.frame["model"] == model]
+        top = min(qmax, 1.05 * float(mine["q"].max()))  # each panel at its own scale, held at qmax
+        right = 1.05 * float(mine.loc[mine["q"] <= top, "p"].max())
+        for (p0, e0), h in mine.groupby(["p0", "e0"], sort=True):
             p, q = h["p"].to_numpy(), h["q"].to_numpy()
-            out = np.flatnonzero(q > qmax)
-            cut = int(out[0]) if out.size else len(q)
-            ax[j].plot(p[:cut + (1 if out.size else 0)], np.minimum(q[:cut + (1 if out.size else 0)], qmax),
-                       color=colour[p0], ls=styles[e0], lw=1.0, marker="o" if len(q) < 6 else None, ms=3)
+            out = np.flatnonzero(q > top)
+            if out.size and out[0] > 0:  # the path ends where it crosses the top of the panel
+                i = int(out[0])
+                f = (top - q[i - 1]) / (q[i] - q[i - 1])
+                px, py = np.r_[p[:i], p[i - 1] + f * (p[i] - p[i - 1])], np.r_[q[:i], top]
+            else:
+                px, py = p, q
+            ax[j].plot(px, py, color=colour[p0], ls=styles[e0], lw=1.0, marker="o" if len(q) < 6 else None, ms=3)
             if out.size:
-                ax[j].plot([min(p[cut], 4 * max(p0s))], [qmax], marker="^", ms=8, color=colour[p0], mec="k",
-                           mew=0.6, ls="none", clip_on=False)
+                ax[j].plot(px[-1:], py[-1:], marker="^", ms=8, color=colour[p0], mec="k", mew=0.6, ls="none",
+                           clip_on=False)
             elif h["status"].iloc[-1] == "limit":
                 ax[j].plot(p[-1:], q[-1:], color=colour[p0], **STOP_MARKER)
             data.append(pd.DataFrame({"model": model, "p0": p0, "e0": e0, "p": p, "q": q}))
@@ -865,8 +872,8 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
             key = f"undrained.sweep.{model}.p0={fmt(r['p0'], 'g')}.e0={fmt(r['e0'], 'g')}"
             src = dict(command=step.text, model=model, p0=float(r["p0"]), e0=float(r["e0"]))
             has = "q_pt" in r and isinstance(r["q_pt"], float) and not _m.isnan(r["q_pt"])
-            if has:
-                ax[j].plot([r["p_pt"]], [min(r["q_pt"], qmax)], marker="o", ms=7, mfc="white", mec="k", ls="none")
+            if has and r["q_pt"] <= top:
+                ax[j].plot([r["p_pt"]], [r["q_pt"]], marker="o", ms=7, mfc="white", mec="k", ls="none")
             rows.append([model, rep.num(f"{key}.p0", r["p0"], "", "g", **src),
                          rep.num(f"{key}.e0", r["e0"], "", "g", **src),
                          rep.num(f"{key}.q_pt", r["q_pt"], "", ".4g", metric="q_pt", **src) if has else "none",
@@ -876,7 +883,7 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
                          rep.num(f"{key}.p_min", r["p_min"], "", ".4g", metric="p_min", **src),
                          _ends(r)])
         ax[j].set(title=model, xlabel="mean effective stress p′ [kPa]", ylabel="deviator stress q [kPa]",
-                  xlim=(0, 4 * max(p0s)), ylim=(min(0.0, float(g["q_min"].min()) * 1.1), qmax * 1.02))
+                  xlim=(0, right), ylim=(min(0.0, float(g["q_min"].min()) * 1.1), top * 1.02))
         ax[j].grid(True, alpha=0.3)
     from matplotlib.lines import Line2D
 
@@ -885,7 +892,7 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
     handles += [Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=7, label="phase transformation"),
                 Line2D([], [], color="0.5", label="stopped at a named limit", **STOP_MARKER),
                 Line2D([], [], color="0.5", marker="^", mec="k", ls="none", ms=8,
-                       label=f"leaves the panel (q > {fmt(qmax, 'g')} kPa)")]
+                       label=f"leaves the panel (held at q = {fmt(qmax, 'g')} kPa, 3 × the largest p0)")]
     title = "undrained effective stress paths"
     fig.suptitle(title, fontsize=11)
     top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=4)
@@ -945,7 +952,7 @@ def small_strain_section(rep: Report) -> None:
 def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
     import pandas as pd
 
-    from ..plot import _log_axis, _plt, top_legend
+    from ..plot import STOP_MARKER, _log_axis, _plt, top_legend
 
     plt = _plt()
     cyc = res.cycles
@@ -953,6 +960,7 @@ def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
     models = list(dict.fromkeys(s["model"]))
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
     rows, data = [], []
+    no_loop: dict = {}  # model -> (the first amplitude without a whole loop, why)
     for k, model in enumerate(models):
         st = _style(model, k)
         g0 = float(moduli[moduli["model"] == model]["G_vh"].iloc[0])
@@ -967,6 +975,7 @@ def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
             if not len(whole):
                 rows.append([model, rep.num(f"{key}.gamma_amplitude", amp, "", "g", **src), "—", "—", "—", "—", "—",
                              f"stopped: {r['reason']} (no whole loop)" if stopped else "no whole loop"])
+                no_loop.setdefault(model, (amp, r["reason"] if stopped else "no whole loop"))
                 continue
             f0, f1 = whole.iloc[0], whole.iloc[-1]
             dev = (float(whole["eps_v_end"].iloc[-1]) - 0.0) / len(whole)
@@ -994,6 +1003,9 @@ def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
             if p[6]:
                 for axis, i in ((ax[0], 1), (ax[1], 3), (ax[2], 5)):
                     axis.plot([p[0]], [p[i]], marker="o", ms=8, mfc="white", mec=st["color"], ls="none")
+        if model in no_loop:  # the curve stops here: ✕ at its last point, the legend says why
+            for axis, i in ((ax[0], 1), (ax[1], 3), (ax[2], 5)):
+                axis.plot([pts[-1][0]], [pts[-1][i]], color=st["color"], **STOP_MARKER)
     ax[0].set(xlabel="γ amplitude [-] (log)", ylabel="G_sec/G0 [-]", title="secant stiffness decay")
     ax[1].set(xlabel="γ amplitude [-] (log)", ylabel="damping ratio D [-]", title="damping")
     ax[2].set(xlabel="γ amplitude [-] (log)", ylabel="ε_v accumulated per cycle [%] (compaction +)",
@@ -1008,6 +1020,8 @@ def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
     handles += [Line2D([], [], color="k", marker="o", ms=4, label="first whole loop"),
                 Line2D([], [], color="k", marker="s", ms=3, ls="--", label="last whole loop"),
                 Line2D([], [], color="k", marker="o", ms=8, mfc="white", ls="none", label="open: stopped at a limit")]
+    handles += [Line2D([], [], color=_style(m, 0)["color"], label=f"{m}: no whole loop from γ amplitude {fmt(a, 'g')} "
+                       f"({why})", **STOP_MARKER) for m, (a, why) in no_loop.items()]
     title = "small-strain cycles in simple shear (drained, strain-controlled)"
     fig.suptitle(title, fontsize=11)
     top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=4)
@@ -1493,12 +1507,10 @@ def run_report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bo
         rep = Report(tmp, models, material, campaign, command, say)
         chosen = [f for f in SECTIONS if sections is None or f.__name__.removesuffix("_section") in sections]
         for f in chosen:
-            t = time.perf_counter()
+            t, before = time.perf_counter(), len(rep.sections)
             f(rep)
-            for s in rep.sections:
-                if not s["seconds"]:
-                    s["seconds"] = time.perf_counter() - t
-            say(f"report: {rep.sections[-1]['title']} ({time.perf_counter() - t:.1f} s)")
+            made = rep.sections[before:]
+            say(f"report: {'; '.join(s['title'] for s in made)} ({time.perf_counter() - t:.1f} s)")
         audit_section(rep, time.perf_counter() - t0, time.process_time() - c0)
         report = {
             "kind": MARKER, "gshlab_version": __version__, "command": command, "campaign": campaign.name,
