@@ -336,7 +336,7 @@ def more(out: Path, tmp: Path) -> dict:
 
 
 #: the report's figures shown in its thumbnail, in this order
-REPORT_THUMBNAILS = ("triaxial.png", "phi_peak.png", "critical_state.png", "undrained.png", "yield.png",
+REPORT_THUMBNAILS = ("pressure_scaling.png", "critical_state.png", "phi_peak.png", "undrained_paths.png", "yield.png",
                      "sensitivity.png")
 
 
@@ -351,12 +351,16 @@ def report(out: Path, tmp: Path) -> dict:
     figures = [i for i in items if i["kind"] == "figure"]
     tables = [i for i in items if i["kind"] == "table"]
     tiles = [Image.open(tmp / "report" / name).convert("RGB") for name in REPORT_THUMBNAILS]
-    width = 600
+    width, pad = 700, 12  # two figures a row, each at one width
     tiles = [t.resize((width, round(t.height * width / t.width)), Image.LANCZOS) for t in tiles]
-    row_h = [max(tiles[k].height, tiles[k + 1].height, tiles[k + 2].height) for k in (0, 3)]
-    sheet = Image.new("RGB", (3 * width + 40, sum(row_h) + 30), "white")
-    for k, t in enumerate(tiles):
-        sheet.paste(t, (10 + (k % 3) * (width + 10), 10 + (row_h[0] + 10 if k >= 3 else 0)))
+    rows = [tiles[k:k + 2] for k in range(0, len(tiles), 2)]
+    heights = [max(t.height for t in row) for row in rows]
+    sheet = Image.new("RGB", (2 * width + 3 * pad, sum(heights) + (len(rows) + 1) * pad), "white")
+    y = pad
+    for row, h in zip(rows, heights):
+        for k, t in enumerate(row):
+            sheet.paste(t, (pad + k * (width + pad), y + (h - t.height) // 2))
+        y += h + pad
     with open(out / "report.png", "wb") as fh:
         sheet.save(fh, format="PNG", optimize=True)
     n = {"figures": f"{len(figures)}", "tables": f"{len(tables)}", "numbers": f"{len(rep['numbers'])}",

@@ -24,6 +24,7 @@ _API = {
     "cycle_metrics": "gshlab.api",
     "compare_metrics": "gshlab.api",
     "sweep": "gshlab.studies.sweep",
+    "report": "gshlab.studies.report",
     "calibrate": "gshlab.studies.calibrate",
     "calibrate_campaign": "gshlab.studies.calibrate",
     "simulate": "gshlab.engine.driver",

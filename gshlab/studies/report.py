@@ -850,7 +850,7 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
     for j, model in enumerate(models):
         mine = res.frame[res.frame["model"] == model]
         top = min(qmax, 1.05 * float(mine["q"].max()))  # each panel at its own scale, held at qmax
-        right = 1.05 * float(mine.loc[mine["q"] <= top, "p"].max())
+        right = 0.0
         for (p0, e0), h in mine.groupby(["p0", "e0"], sort=True):
             p, q = h["p"].to_numpy(), h["q"].to_numpy()
             out = np.flatnonzero(q > top)
@@ -860,6 +860,7 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
                 px, py = np.r_[p[:i], p[i - 1] + f * (p[i] - p[i - 1])], np.r_[q[:i], top]
             else:
                 px, py = p, q
+            right = max(right, 1.05 * float(px.max()))
             ax[j].plot(px, py, color=colour[p0], ls=styles[e0], lw=1.0, marker="o" if len(q) < 6 else None, ms=3)
             if out.size:
                 ax[j].plot(px[-1:], py[-1:], marker="^", ms=8, color=colour[p0], mec="k", mew=0.6, ls="none",
@@ -1538,4 +1539,11 @@ def run_report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bo
     return report
 
 
-__all__ = ["run_report", "render_html", "Campaign", "FULL", "QUICK", "command_words", "ReportError"]
+def report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bool = False) -> dict:
+    """``gshlab report`` from Python: the campaign written into the folder ``out``; returns report.json's content
+    (``model``: specs, default gsh, vw+igs, kolymbas; ``material``: NAME or MODEL=NAME,...; ``quick``: the reduced
+    campaign). The page names the equivalent command line."""
+    return run_report(out, material, model, quick)
+
+
+__all__ = ["report", "run_report", "render_html", "Campaign", "FULL", "QUICK", "command_words", "ReportError"]
