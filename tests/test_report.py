@@ -84,7 +84,7 @@ def _page(out: Path) -> _Text:
 
 
 #: a number on the page: not part of a word (e0, E50, §H2) or of a longer number
-NUMBER = re.compile(r"(?<![\w.·^⁻])[-−+]?\d+(?:\.\d+)?(?:·10\^[-−]?\d+)?(?![\w.]*\w)")
+NUMBER = re.compile(r"(?<![\w.·⁻])[-−+]?\d+(?:\.\d+)?(?:·10[⁻⁰¹²³⁴⁵⁶⁷⁸⁹]+)?(?![\w.]*\w)")
 
 
 # ---------------------------------------------------------------------------------------------- the page
@@ -241,7 +241,8 @@ def test_bad_input_is_refused_before_anything_runs(tmp_path):
     (other / "notes.txt").write_text("keep me")
     cases = [["--material", "nope", "--out", str(tmp_path / "a")], ["--model", "nope", "--out", str(tmp_path / "b")],
              ["--out", str(other)], ["--out", "-"], ["--out", str(tmp_path / "no" / "such" / "place")],
-             ["--material", "vw=karlsruhe,gsh=nope", "--out", str(tmp_path / "c")], []]
+             ["--material", "vw=karlsruhe,gsh=nope", "--out", str(tmp_path / "c")],
+             ["--material", "ham-river", "--out", str(tmp_path / "d")], []]  # ham-river: no vw, no kolymbas set
     for args in cases:
         p = _gshlab(["report", "--quick", *args], tmp_path, check=False)
         lines = p.stderr.strip().splitlines()

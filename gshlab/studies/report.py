@@ -30,7 +30,6 @@ import math
 import os
 import re
 import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,15 +92,18 @@ def _text(v) -> str:
     return str(v)
 
 
+SUPERSCRIPTS = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
 def fmt(v: float, spec: str = ".3g") -> str:
     """A finite number as the page shows it (never nan or inf: ReportError)."""
     v = float(v)
     if not math.isfinite(v):
         raise ReportError(f"a number of the page is not finite ({v!r})")
     out = format(v, spec)
-    if "e" in out:  # 7e+05 -> 7·10^5 on the page
+    if "e" in out:  # 7e+05 -> 7·10⁵ on the page
         mant, exp = out.split("e")
-        out = f"{mant}·10^{int(exp)}"
+        out = f"{mant}·10" + str(int(exp)).translate(SUPERSCRIPTS)
     return "0" if out in ("-0", "-0.0") else out
 
 
@@ -184,7 +186,7 @@ class Report:
         if key in self.numbers and self.numbers[key]["text"] != text:
             raise ReportError(f"number {key} recorded twice with different values")
         self.numbers[key] = {"value": float(value), "text": text, "unit": unit, **source}
-        return text + ("" if unit in ("", "-") else ("" if unit in ("°", "%") else " ") + unit)
+        return text + ("" if unit in ("", "-") else ("" if unit == "°" else " ") + unit)
 
     # -------------------------------------------------------------------------------------- sections
     def section(self, key: str, title: str):
@@ -238,7 +240,6 @@ class Report:
         from ..io import write_csv, write_json
         from ..plot import save
         from ..tests_lab.catalog import COMPARE, TESTS
-        from ..tests_lab.common import audit_disabled  # noqa: F401 - the audit stays on, as on the command line
         from ..tests_lab.options import run_outputs
         from .figures import lab_figure
 
@@ -353,13 +354,17 @@ class Report:
 def resolve(models, material: str | None) -> tuple[dict, str]:
     """The material of each model of the report and of its start (InputError: a bad name or combination)."""
     from ..materials import MATERIALS
-    from ..tests_lab.common import model_specs, resolve_materials
+    from ..tests_lab.common import material_params, model_specs, resolve_materials
 
     if material is not None:
         for name in (x.split("=", 1)[-1].strip() for x in material.split(",")):
             if name not in MATERIALS:
                 raise InputError(f"--material: unknown material {name!r} (known: {', '.join(MATERIALS)})")
-    return resolve_materials(model_specs(list(models)), material)
+    specs = model_specs(list(models))
+    materials, start = resolve_materials(specs, material)
+    for spec in specs:  # every model's material carries it
+        material_params(spec.name, materials[spec.label])
+    return materials, start
 
 
 # ---------------------------------------------------------------------------------------------- small helpers
@@ -421,12 +426,13 @@ def materials_section(rep: Report) -> None:
     names = list(dict.fromkeys(rep.materials.values()))
     rows, sources = [], []
     repro = None
-    t0 = time.perf_counter()
     for name in names:
+        t0 = time.perf_counter()
         data = json.loads(materials_table(name, None, as_json=True))[0]
         step = Step(["materials", name, "--json", ">", f"runs/materials_{name}.json"],
                     {"stdout": f"runs/materials_{name}.json"}, kind="materials", test=name)
         (rep.dir / "runs" / f"materials_{name}.json").write_text(json.dumps(data, indent=2) + "\n")
+        step.seconds = time.perf_counter() - t0
         rep.steps.append(step)
         for model, block in data["models"].items():
             used = [m for m, mat in rep.materials.items() if mat == name and
@@ -441,8 +447,6 @@ def materials_section(rep: Report) -> None:
                              "" if p["unit"] in ("", "-") else p["unit"], p["description"], p["provenance"] or short])
         if "reproduction" in data:
             repro = (name, data["reproduction"], step)
-    step_seconds = time.perf_counter() - t0
-    rep.steps[-1].seconds = step_seconds
     rep.text("Every parameter the campaign runs with, with its unit and its source as `gshlab materials NAME` lists "
              "it; the full source texts follow the table. The models run here: " + ", ".join(
                  f"{m} on {mat}" for m, mat in rep.materials.items()) + ".")
@@ -468,8 +472,9 @@ def materials_section(rep: Report) -> None:
             body.append([r["set"], r.get("material") or "", cell("G0_MPa"), cell("E_v_MPa"), cell("K0", spec=".3f"),
                          cell("phi_peak_deg", spec=".1f"), cell("phi_end_deg", spec=".1f"), end,
                          cell("eps_v_end", 100.0, "+.2f"), cell("e_1MPa", spec=".3f")])
-        fam = _first_clause(next((b for n, b in sources if n.endswith("/ gsh")), ""))
-        rep.text(f"Which GSH family runs: {fam}. What the sand's GSH sets reproduce next to vw at the same e0 "
+        fam = next((b for n, b in sources if n.endswith("/ gsh")), "")
+        fam = fam.split(". ", 1)[0].rstrip(".")
+        rep.text(f"Which GSH family runs: «{fam}». What the sand's GSH sets reproduce next to vw at the same e0 "
                  "(computed by `gshlab materials` on the spot; the notes under the table say how):")
         rep.table("reproduction", f"What the GSH sets of {name} reproduce", head, body,
                   f"{step.text}: its 'reproduction' block", table["note"])
@@ -482,8 +487,6 @@ def _first_clause(text: str) -> str:
 
 # ---------------------------------------------------------------------------------------------- 2, 3 drained
 def drained_section(rep: Report) -> None:
-    import numpy as np
-
     c = rep.campaign
     rep.section("drained", "2. Drained triaxial compression: pressure and density")
     df, tables, meta, run, step = rep.lab("triaxial", rep.given(points=c.compare_points), "triaxial", compare=True)
@@ -537,7 +540,6 @@ def drained_section(rep: Report) -> None:
         ("model", ""), ("p0", "kPa"), ("e0", "-"), ("p at the end", "kPa"), ("e at the end", "-"),
         ("e_c(p) of vw", "-"), ("e − e_c", "-"), ("η at the end", "-"), ("dilatancy at the end", "-"), ("ends", "")],
         rows, f"{sstep.text} (its summary); e_c(p) from the vw parameters of section 1")
-    del np
 
 
 def _stop_text(rep: Report, key: str, meta: dict, df, col: str, sym: str, scale: float, unit: str) -> str:
@@ -588,7 +590,6 @@ def _ends(row) -> str:
 
 
 def _scaling_figure(rep: Report, res, dens: list):
-    import numpy as np
     import pandas as pd
 
     from ..plot import STOP_MARKER, SHORT_CURVE, _plt, top_legend
@@ -625,13 +626,10 @@ def _scaling_figure(rep: Report, res, dens: list):
     title = f"drained triaxial compression on {', '.join(dict.fromkeys(rep.materials.values()))}"
     fig.suptitle(title, fontsize=11)
     top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=4)
-    del np
     return fig, pd.concat(rows, ignore_index=True)
 
 
 def _phi_figure(rep: Report, res, dens: list, step: Step):
-    import pandas as pd
-
     from ..plot import _legend, _plt, place_legends, top_legend
 
     plt = _plt()
@@ -737,7 +735,6 @@ def _dilatancy_figure(rep: Report, res, dens: list):
 
 def _critical_figure(rep: Report, res, dens: list, step: Step):
     import numpy as np
-    import pandas as pd
 
     from ..plot import _legend, _plt, place_legends
 
@@ -797,7 +794,6 @@ def _critical_figure(rep: Report, res, dens: list, step: Step):
     data = s[["model", "p0", "e0", "status", "p_end", "e_end", "eta_end", "dilatancy_end"]].copy()
     if vw is not None:
         data["e_c_vw"] = [vw.void_ratios(float(p))[1] for p in data["p_end"]]
-    del vw_label
     return fig, data, rows, note
 
 
@@ -953,7 +949,7 @@ def small_strain_section(rep: Report) -> None:
 def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
     import pandas as pd
 
-    from ..plot import STOP_MARKER, _log_axis, _plt, top_legend
+    from ..plot import STOP_MARKER, _plt, top_legend
 
     plt = _plt()
     cyc = res.cycles
@@ -1026,7 +1022,6 @@ def _decay_figure(rep: Report, res, moduli, step: Step, mstep: Step):
     title = "small-strain cycles in simple shear (drained, strain-controlled)"
     fig.suptitle(title, fontsize=11)
     top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=4)
-    del _log_axis
     return fig, pd.DataFrame(data), rows
 
 
@@ -1154,11 +1149,8 @@ def surfaces_section(rep: Report) -> None:
 
 # ---------------------------------------------------------------------------------------------- 9 sensitivity
 def sensitivity_section(rep: Report) -> None:
-    import numpy as np
-
     c = rep.campaign
     rep.section("sensitivity", "9. Sensitivity: one parameter at a time")
-    e0 = None
     todo = []
     for label in rep.models:
         base = label.split("+")[0]
@@ -1218,7 +1210,6 @@ def sensitivity_section(rep: Report) -> None:
         ("GSH with stationary T_g relaxes at λT_g = λc|D| and λ1c|D|: c acts as a common factor of λ and λ1. " if
          any(b == "gsh" for _, b in todo) else "") +
         (f"Not varied: {', '.join(skipped)} (no sensitivity parameters declared for it)." if skipped else ""))
-    del np, e0
 
 
 def _sens_value(metric: str, v, liquefied) -> float:
@@ -1228,8 +1219,6 @@ def _sens_value(metric: str, v, liquefied) -> float:
 
 
 def _tornado(rep: Report, results: dict):
-    import numpy as np
-
     from ..plot import _plt, top_legend
 
     plt = _plt()
@@ -1288,7 +1277,6 @@ def _tornado(rep: Report, results: dict):
     title = "one-at-a-time sensitivity (bars: from the base value, |)"
     fig.suptitle(title, fontsize=11)
     top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=3)
-    del np
     return fig, rows
 
 
@@ -1367,13 +1355,14 @@ nav ol{columns:2}
 
 
 #: a table cell that holds a number (right-aligned)
-NUMERIC_CELL = re.compile(r"[−+\-]?\d[\d.,·^+\-−]*( / [−+\-]?\d[\d.,·^+\-−]*)*")
+NUMERIC_CELL = re.compile(r"[−+\-]?\d[\d.,·⁻⁰¹²³⁴⁵⁶⁷⁸⁹+\-−]*( / [−+\-]?\d[\d.,·⁻⁰¹²³⁴⁵⁶⁷⁸⁹+\-−]*)*")
 
 
 def _esc(text: str) -> str:
-    """Text for the page: escaped, with `code` spans."""
+    """Text for the page: escaped, with `code` spans and «quoted» text (from gshlab's other outputs) marked."""
     parts = str(text).split("`")
-    return "".join(f"<code>{html.escape(p)}</code>" if i % 2 else html.escape(p) for i, p in enumerate(parts))
+    out = "".join(f"<code>{html.escape(p)}</code>" if i % 2 else html.escape(p) for i, p in enumerate(parts))
+    return re.sub(r"«(.*?)»", r'<q class="quote">\1</q>', out)
 
 
 def render_html(report: dict, folder: Path) -> str:
