@@ -71,7 +71,7 @@ QUICK = Campaign("quick", (100.0, 200.0), (-0.1, 0.1), 40, 1000.0, (1e-5, 1e-4, 
 DENSITY_NAMES = {-0.1: "dense", 0.0: "medium", 0.1: "loose"}
 #: the transport coefficients of GSH and the main parameters of vw varied one at a time (PHYSICS §G, §H2)
 SENSITIVITY = {"gsh": ("alpha", "lam", "lam1", "c"), "vw": ("phi_c", "hs", "n", "alpha", "beta")}
-#: parameters whose base value may be 0: varied by this much upwards instead of ±step
+#: parameters whose base value may be 0: varied by this much upwards instead of ±step where it is 0
 ABSOLUTE_STEP = {("gsh", "alpha"): 0.2}
 SENSITIVITY_METRICS = (("phi_peak_deg", "φ_peak", "°"), ("E50", "E50", "MPa"), ("eps_v_end", "ε_v at the end", "%"),
                        ("K0_end_of_loading", "K0", "-"), ("N_liq", "cycles to liquefaction", "-"))
@@ -305,9 +305,13 @@ class Report:
         res = run_sweep(name, dict(given), [(k, tuple(v)) for k, v in grid.items()], (), None, 0, jobs=1,
                         progress=False, command=step.text, audit=audit, source="api")
         st = res.metadata["status"]
-        if st["failed"] or st["error"]:
-            raise ReportError(f"{step.text}: {st['failed']} runs failed, {st['error']} could not run:\n"
-                              f"{res.errors.head(3).to_string()}")
+        if st["ok"] + st["limit"] == 0:  # as the command: exit 1 when no point produced a result
+            raise ReportError(f"{step.text}: no point produced a result ({st['failed']} failed, {st['error']} could "
+                              f"not run): {res.errors.head(3).to_string()}")
+        for _, e in res.errors.iterrows():  # the others are shown as they are, and listed with the warnings
+            self.audit_rows.append({"command": step.text, "model": e["model"], "point": int(e["point"]),
+                                    "effect": "", "estimate": None,
+                                    "warning": f"point {int(e['point'])} ({e['model']}) {e['status']}: {e['message']}"})
         write_table(res.frame, self.dir / files["csv"])
         write_table(res.errors, self.dir / (files["csv"][:-4] + ".errors.csv"))  # as the command names it
         write_table(res.summary, self.dir / files["summary"])
@@ -586,7 +590,8 @@ def _point_label(rep: Report, dens: list, e: float) -> str:
 
 
 def _ends(row) -> str:
-    return f"stopped: {row['reason']}" if row.get("status") == "limit" else "the whole path"
+    status = row.get("status")
+    return {"limit": f"stopped: {row['reason']}", "failed": f"FAILED: {row['reason']}"}.get(status, "the whole path")
 
 
 def _scaling_figure(rep: Report, res, dens: list):
@@ -1159,17 +1164,16 @@ def sensitivity_section(rep: Report) -> None:
     skipped = [m for m in rep.models if m.split("+")[0] not in SENSITIVITY]
     results = {}
     steps = []
+    limited: list = []  # values moved towards the base to stay admissible
     for label, base in todo:
         from ..tests_lab.common import material_params
 
         params, _ = material_params(base, rep.materials[label])
         for name in SENSITIVITY[base]:
             v = float(params[name])
-            if (base, name) in ABSOLUTE_STEP:
-                values = [v, v + ABSOLUTE_STEP[(base, name)]]
-            else:
-                values = [v * (1 - c.step), v, v * (1 + c.step)]
-            values = [float(f"{x:.6g}") for x in values]
+            absolute = ABSOLUTE_STEP.get((base, name)) if v == 0.0 else None  # a base of 0: upwards only
+            values, moved = _varied(label, rep.materials[label], name, v, c.step, absolute)
+            limited += [f"{label} {name} = {fmt(x, '.4g')}" for x in moved]
             grid = {name: values}
             out = {}
             res, s1 = rep.sweep("triaxial", rep.only(label, points=c.points), grid, f"sens_{label}_{name}_triaxial",
@@ -1209,13 +1213,31 @@ def sensitivity_section(rep: Report) -> None:
         "the sweeps named under the figure (their summaries; metrics as gshlab.tests_lab.metrics defines them)",
         ("GSH with stationary T_g relaxes at λT_g = λc|D| and λ1c|D|: c acts as a common factor of λ and λ1. " if
          any(b == "gsh" for _, b in todo) else "") +
+        (f"Moved towards the base value to stay inside the model's admissible parameters: {', '.join(limited)}. "
+         if limited else "") +
         (f"Not varied: {', '.join(skipped)} (no sensitivity parameters declared for it)." if skipped else ""))
 
 
-def _sens_value(metric: str, v, liquefied) -> float:
-    if metric == "N_liq" and not liquefied:
-        return float("nan")
-    return float(v)
+def _varied(label: str, material: str, name: str, v: float, step: float, absolute: float | None):
+    """(values, moved): the low, base and high value of a one-at-a-time variation (``absolute``: base and base +
+    absolute), each that the model refuses (its declared ranges, its own consistency checks) moved halfway towards
+    the base, up to five times; a side it never accepts is left out. ``moved``: the values that were moved."""
+    from ..tests_lab.common import build_model
+
+    values, moved = [v], []
+    for x in ([v + absolute] if absolute is not None else [v * (1.0 - step), v * (1.0 + step)]):
+        for k in range(6):
+            x = float(f"{x:.6g}")
+            try:
+                build_model(label, material, {name: x})
+            except InputError:
+                x = v + 0.5 * (x - v)
+                continue
+            values.append(x)
+            if k:
+                moved.append(x)
+            break
+    return sorted(set(values)), moved
 
 
 def _tornado(rep: Report, results: dict):
