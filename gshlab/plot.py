@@ -244,9 +244,10 @@ def _short_label(text: str) -> tuple[str, str]:
 def clip_runaways(a, which: str = "y", factor: float = RUNAWAY) -> list[str]:
     """Keep a panel readable when one model runs away: on each linear axis of ``which`` ("x", "y" or "xy": the
     responses, not the driven strain a model may stop short of) where the values of some models (the curves drawn by
-    :func:`curve`) reach ``factor`` times those of all the others (the largest such jump), the axis is held to the
-    others' range — unless the others are fewer and all stopped early at a limit (✕); each runaway curve ends at a marker (▲▼◀▶) where it leaves the panel, with a legend entry naming
-    where and how far it went. Returns the notes."""
+    :func:`curve`) reach ``factor`` times those of all the others (above the last such jump), the axis is held to the
+    others' range — unless the others are fewer and all stopped early at a limit (✕); each runaway curve ends at a
+    marker (▲▼◀▶) where it leaves the panel, and the figure keeps a note of where and how far it went (the legend
+    above the panels shows it, :func:`_finish`). Returns the notes."""
     groups: dict = {}
     for ln in a.lines:
         gid = ln.get_gid()

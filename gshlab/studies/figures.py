@@ -1,5 +1,5 @@
-"""Figures of the studies: response envelopes in the Rendulic plane, sweep overviews, calibration fits, and the figure of
-a lab run as ``--plot`` draws it (:func:`lab_figure`, its title and legend from :func:`describe`)."""
+"""Figures of the studies: response envelopes in the Rendulic plane, sweep overviews, calibration fits, and the
+figure of a lab run as ``--plot`` draws it (:func:`lab_figure`, its title and legend from :func:`describe`)."""
 from __future__ import annotations
 
 import math

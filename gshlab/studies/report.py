@@ -73,6 +73,8 @@ DENSITY_NAMES = {-0.1: "dense", 0.0: "medium", 0.1: "loose"}
 SENSITIVITY = {"gsh": ("alpha", "lam", "lam1", "c"), "vw": ("phi_c", "hs", "n", "alpha", "beta")}
 #: parameters whose base value may be 0: varied by this much upwards instead of ±step where it is 0
 ABSOLUTE_STEP = {("gsh", "alpha"): 0.2}
+#: the factor from a metric's unit to the page's (strains in %, stiffnesses in MPa)
+SHOWN = {"eps_v_end": 100.0, "E50": 1e-3}
 SENSITIVITY_METRICS = (("phi_peak_deg", "φ_peak", "°"), ("E50", "E50", "MPa"), ("eps_v_end", "ε_v at the end", "%"),
                        ("K0_end_of_loading", "K0", "-"), ("N_liq", "cycles to liquefaction", "-"))
 
@@ -162,14 +164,11 @@ class Report:
     """The campaign's builder: runs the commands, records every number the page quotes (:meth:`num`), the figures
     and tables of each section, and the cost."""
 
-    def __init__(self, folder: Path, models: tuple, material: str | None, campaign: Campaign, command: str,
-                 progress=None):
+    def __init__(self, folder: Path, models: tuple, material: str | None, campaign: Campaign):
         self.dir = folder
         self.models = tuple(models)
         self.material = material
         self.campaign = campaign
-        self.command = command
-        self.progress = progress or (lambda text: None)
         self.materials, self.start_material = resolve(models, material)
         self.numbers: dict = {}
         self.sections: list = []
@@ -194,9 +193,13 @@ class Report:
         self.sections.append(self._section)
         return self._section
 
+    def item(self, kind: str, **fields) -> None:
+        """An item of this section: ``text``, ``table``, ``figure``, ``sources`` or ``list`` (render_html)."""
+        self._section["items"].append({"kind": kind, **fields})
+
     def text(self, *paragraphs: str) -> None:
         for p in paragraphs:
-            self._section["items"].append({"kind": "text", "text": p})
+            self.item("text", text=p)
 
     def table(self, key: str, title: str, columns: list, rows: list, provenance: str, note: str = "") -> None:
         """``columns``: (heading, unit) or (heading, unit, "quote") for a column of text quoted from gshlab's own
@@ -205,10 +208,8 @@ class Report:
         for r in rows:
             if len(r) != len(columns):
                 raise ReportError(f"table {key}: a row of {len(r)} cells under {len(columns)} columns")
-        self._section["items"].append({"kind": "table", "id": key, "title": title,
-                                       "columns": [{"name": c[0], "unit": c[1], "quote": len(c) > 2}
-                                                   for c in columns], "rows": rows,
-                                       "provenance": provenance, "note": note})
+        self.item("table", id=key, title=title, columns=[{"name": c[0], "unit": c[1], "quote": len(c) > 2}
+                                                        for c in columns], rows=rows, provenance=provenance, note=note)
 
     def figure(self, stem: str, caption: str, commands: list, fig=None, data=None, drawn_by: str = "") -> None:
         """A figure of this section: ``stem``.png (saved here from ``fig``, or written by its command), the CSV of
@@ -223,9 +224,8 @@ class Report:
             write_csv(data, self.dir / f"{stem}.csv")
         if not (self.dir / f"{stem}.png").exists():
             raise ReportError(f"figure {stem}.png was not written")
-        self._section["items"].append({"kind": "figure", "file": f"{stem}.png", "csv": f"{stem}.csv",
-                                       "caption": caption, "commands": [s.text for s in commands],
-                                       "drawn_by": drawn_by})
+        self.item("figure", file=f"{stem}.png", csv=f"{stem}.csv", caption=caption,
+                  commands=[s.text for s in commands], drawn_by=drawn_by)
 
     # -------------------------------------------------------------------------------------- commands
     def _stem(self, stem: str) -> str:
@@ -300,7 +300,8 @@ class Report:
             files["plot"] = f"{stem}.png"
         for opt, f in files.items():
             words += [f"--{opt}", f]
-        step = Step(words, files, kind="sweep", test=name, given=dict(given), grid={k: list(v) for k, v in grid.items()})
+        step = Step(words, files, kind="sweep", test=name, given=dict(given),
+                    grid={k: list(v) for k, v in grid.items()})
         t0 = time.perf_counter()
         res = run_sweep(name, dict(given), [(k, tuple(v)) for k, v in grid.items()], (), None, 0, jobs=1,
                         progress=False, command=step.text, audit=audit, source="api")
@@ -457,7 +458,7 @@ def materials_section(rep: Report) -> None:
     rep.table("parameters", "Parameter sets", [("material", ""), ("model", ""), ("parameter", ""), ("value", ""),
                                                 ("unit", ""), ("meaning", "", "quote"), ("source", "", "quote")], rows,
               "gshlab materials NAME --json (values as stored; units as each model declares them)")
-    rep._section["items"].append({"kind": "sources", "sources": [{"name": n, "text": t} for n, t in sources]})
+    rep.item("sources", sources=[{"name": n, "text": t} for n, t in sources])
     if repro is not None:
         name, table, step = repro
         head = [("set", ""), ("material", ""), ("G0", "MPa"), ("E_v", "MPa"), ("K0", "-"), ("φ_peak", "°"),
@@ -809,7 +810,8 @@ def undrained_section(rep: Report) -> None:
     df, tables, meta, run, step = rep.lab("triaxial", rep.given(drained=False, points=c.compare_points), "undrained",
                                           compare=True)
     strain = rep.num("undrained.axial_strain", 100 * meta["options"]["axial_strain"], "%", "g", command=step.text)
-    rep.figure("undrained", f"Undrained (constant-volume) triaxial compression to ε_a = {strain}: effective stress path "
+    rep.figure("undrained", f"Undrained (constant-volume) triaxial compression to ε_a = {strain}: effective stress "
+               "path "
                "with ○ at the phase transformation (p′ stops falling and rises), q, u and p′ against ε_a. A model that "
                "runs away is held off the others' scale: its curve ends at ▲/▼ where it leaves the panel, the note "
                "above names how far it went. " + _stop_text(rep, "undrained", meta, df, "eps_a", "ε_a", 100, "%"),
@@ -929,7 +931,8 @@ def small_strain_section(rep: Report) -> None:
     mdf, _, mmeta, _, mstep = rep.lab("moduli", rep.given(sigma_v=(sig_v,), sigma_h=(sig_h,)), "moduli",
                                       figure=False)
     fig, data, rows = _decay_figure(rep, res, mdf, sstep, mstep)
-    amps = ", ".join(rep.num(f"small.amplitude.{i}", a, "", "g", command=sstep.text) for i, a in enumerate(c.amplitudes))
+    amps = ", ".join(rep.num(f"small.amplitude.{i}", a, "", "g", command=sstep.text)
+                     for i, a in enumerate(c.amplitudes))
     rep.figure("stiffness_decay", "Strain-controlled drained cyclic simple shear at γ amplitudes "
                f"{amps} ({rep.num('small.cycles', c.small_cycles, '', 'g', command=sstep.text)} cycles each, σ_v0 = "
                f"{rep.num('small.sig_v0', sig_v, 'kPa', 'g')}, K0 = {rep.num('small.K0', sig_h / sig_v, '', '.3g')}): "
@@ -1147,8 +1150,10 @@ def surfaces_section(rep: Report) -> None:
     else:
         rep.text("The rate forms are compared only with GSH and a hypoplastic model among the models of the report.")
     df, _, meta, run, estep = rep.lab("envelope", rep.given(sigma0=(200.0, 100.0)), "envelope")
-    rep.figure("envelope", f"Response envelopes at σ_a = {rep.num('envelope.sig_a', 200.0, '', 'g', command=estep.text)}, "
-               f"σ_r = {rep.num('envelope.sig_r', 100.0, 'kPa', 'g', command=estep.text)}: the stress reached by strain increments "
+    sig_a = rep.num("envelope.sig_a", 200.0, "", "g", command=estep.text)
+    sig_r = rep.num("envelope.sig_r", 100.0, "kPa", "g", command=estep.text)
+    rep.figure("envelope", f"Response envelopes at σ_a = {sig_a}, σ_r = {sig_r}: the stress reached by strain "
+               "increments "
                "of one size in every direction of the Rendulic plane — each theory's rate form as a curve.", [estep])
 
 
@@ -1198,7 +1203,8 @@ def sensitivity_section(rep: Report) -> None:
             results[(label, name)] = (values, v, out)
     fig, rows = _tornado(rep, results)
     rep.figure("sensitivity", "One-at-a-time sensitivity: the change of each metric when one parameter moves from "
-               f"its value to the low and the high value of the table (±{rep.num('sensitivity.step', 100 * c.step, '%', 'g')}; "
+               "its value to the low and the high value of the table "
+               f"(±{rep.num('sensitivity.step', 100 * c.step, '%', 'g')}; "
                "GSH's α, whose base is 0, by "
                f"+{rep.num('sensitivity.alpha_step', ABSOLUTE_STEP[('gsh', 'alpha')], '', 'g')}). Drained triaxial "
                f"compression at p0 = {rep.num('sensitivity.p0', 100.0, 'kPa', 'g')} and the material's e0 (φ_peak, "
@@ -1254,7 +1260,7 @@ def _tornado(rep: Report, results: dict):
                                                  parameter=name, model=label) for i, x in enumerate(values))]
         for metric, _, unit in SENSITIVITY_METRICS:
             xs, ys, status, reasons, liq, step = out[metric]
-            f = 100.0 if metric == "eps_v_end" else 1e-3 if metric == "E50" else 1.0
+            f = SHOWN.get(metric, 1.0)
             texts = []
             for i, (x, yv, stt) in enumerate(zip(xs, ys, status)):
                 key = f"sensitivity.{label}.{name}.{metric}.{i}"
@@ -1272,14 +1278,11 @@ def _tornado(rep: Report, results: dict):
         a = ax[j]
         for i, ((label, name), (values, base, out)) in enumerate(results.items()):
             xs, ys, status, reasons, liq, step = out[metric]
-            f = 100.0 if metric == "eps_v_end" else 1e-3 if metric == "E50" else 1.0
-            yb = None
-            for x, yv, k in zip(xs, ys, range(len(xs))):
-                if float(x) == float(base):
-                    yb = f * float(yv)
-            if yb is None:
+            f = SHOWN.get(metric, 1.0)
+            yb = next((f * float(yv) for x, yv in zip(xs, ys) if float(x) == float(base)), None)
+            if yb is None:  # the base run could not run
                 continue
-            for x, yv, k in zip(xs, ys, range(len(xs))):
+            for k, (x, yv) in enumerate(zip(xs, ys)):
                 if float(x) == float(base):
                     continue
                 d = f * float(yv) - yb
@@ -1338,16 +1341,16 @@ def audit_section(rep: Report, seconds: float, cpu: float) -> None:
         ("model", ""), ("effect left out", ""), ("largest estimated change", "-"), ("in", "")], rows,
         "the runs' metadata (--json: runs[].dropped)")
     warnings = list(dict.fromkeys(r["warning"] for r in rep.audit_rows if r["warning"]))
-    rep._section["items"].append({"kind": "list", "title": "Warnings of the commands "
-                                  f"({rep.num('audit.warnings', len(warnings), '', 'g')})",
-                                  "items": warnings})
-    n_runs = sum(len(s.meta.get("runs", [])) or s.meta.get("runs", 0) if isinstance(s.meta.get("runs"), list)
-                 else int(s.meta.get("runs", 0) or 0) for s in rep.steps)
+    rep.item("list", title=f"Warnings of the commands ({rep.num('audit.warnings', len(warnings), '', 'g')})",
+             items=warnings)
+    runs = [s.meta.get("runs", 0) for s in rep.steps]  # a single run's metadata lists them, a sweep's counts them
+    n_runs = sum(len(r) if isinstance(r, list) else int(r or 0) for r in runs)
     rows = [[f"`{s.text}`", rep.num(f"cost.{i}", s.seconds, "", ".3g", timing=True)] for i, s in enumerate(rep.steps)]
     rep.text(f"The whole report took {rep.num('cost.seconds', seconds, 's', '.3g', timing=True)} of wall time "
              f"({rep.num('cost.cpu_seconds', cpu, 's', '.3g', timing=True)} of CPU) for "
-             f"{rep.num('cost.commands', len(rep.steps), '', 'g')} commands and {rep.num('cost.runs', n_runs, '', 'g')} "
-             f"runs, on {rep.num('cost.cores', os.cpu_count() or 1, '', 'g', timing=True)} cores; the numbers of the other "
+             f"{rep.num('cost.commands', len(rep.steps), '', 'g')} commands and "
+             f"{rep.num('cost.runs', n_runs, '', 'g')} runs, on "
+             f"{rep.num('cost.cores', os.cpu_count() or 1, '', 'g', timing=True)} cores; the numbers of the other "
              "sections do not depend on it (a rerun gives the same).")
     rep.table("cost", "The cost of each command (wall time, this process)", [("command", ""), ("seconds", "s")],
               rows, "measured by the report around each command")
@@ -1516,7 +1519,7 @@ def run_report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bo
     say = progress or (lambda text: None)
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        rep = Report(tmp, models, material, campaign, command, say)
+        rep = Report(tmp, models, material, campaign)
         chosen = [f for f in SECTIONS if sections is None or f.__name__.removesuffix("_section") in sections]
         for f in chosen:
             t, before = time.perf_counter(), len(rep.sections)
