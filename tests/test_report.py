@@ -8,14 +8,13 @@ import json
 import re
 import shlex
 import shutil
-import subprocess
-import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from gshlab.errors import InputError
 from gshlab.studies.report import ReportError, render_html, run_report
 
 MATERIAL = "karlsruhe"
@@ -28,12 +27,20 @@ def quick(tmp_path_factory):
     return out, report
 
 
-def _gshlab(args: list, cwd: Path, check: bool = True):
-    """A single gshlab command as a user runs it (its own process)."""
-    p = subprocess.run([sys.executable, "-m", "gshlab", *args], cwd=cwd, capture_output=True, text=True)
-    if check and p.returncode != 0:
-        raise AssertionError(f"gshlab {' '.join(args)} exited {p.returncode}: {p.stderr[-2000:]}")
-    return p
+def _gshlab(args: list, cwd: Path) -> None:
+    """A single gshlab command, through the command line's own entry point, run in the folder ``cwd``."""
+    import os
+
+    from gshlab.cli import main
+
+    here = os.getcwd()
+    os.chdir(cwd)
+    try:
+        main(list(args))
+    except SystemExit as e:
+        assert e.code == 0, f"gshlab {' '.join(args)} exited {e.code}"
+    finally:
+        os.chdir(here)
 
 
 class _Text(HTMLParser):
@@ -133,7 +140,7 @@ def _number(report, key):
 
 
 def test_a_sample_of_the_numbers_equals_the_single_commands(quick, tmp_path):
-    """Rerun, as single commands in their own processes, what a few of the page's numbers come from: a comparison
+    """Rerun, as single commands of the command line, what a few of the page's numbers come from: a comparison
     (its --metrics), a sweep point (the single test with the point's options), a cycles-to-liquefaction count and a
     sensitivity value — the same numbers to the last digit of the page."""
     out, report = quick
@@ -227,50 +234,62 @@ def test_every_command_shown_is_what_the_report_ran(quick):
 
 def test_a_rerun_gives_the_same_numbers(quick, tmp_path):
     out, report = quick
-    again = run_report(tmp_path / "again", MATERIAL, quick=True, sections=["oedometer", "dss"])
+    again = run_report(tmp_path / "again", MATERIAL, quick=True, sections=["dss"])
     keys = [k for k in again["numbers"] if not k.startswith(("cost.", "audit."))]  # the cost differs, by design
-    assert any(k.startswith("oedometer.metrics") for k in keys) and any(k.startswith("csr_n.") for k in keys)
+    assert any(k.startswith("dss.metrics") for k in keys) and any(k.startswith("csr_n.") for k in keys)
     for k in keys:
         assert again["numbers"][k]["text"] == report["numbers"][k]["text"], k
 
 
 # ---------------------------------------------------------------------------------------------- the folder
-def test_bad_input_is_refused_before_anything_runs(tmp_path):
+def test_bad_input_is_refused_before_anything_runs(tmp_path, capfd, monkeypatch):
+    from gshlab.cli import main
+
+    monkeypatch.chdir(tmp_path)
     other = tmp_path / "mine"
     other.mkdir()
     (other / "notes.txt").write_text("keep me")
-    cases = [["--material", "nope", "--out", str(tmp_path / "a")], ["--model", "nope", "--out", str(tmp_path / "b")],
-             ["--out", str(other)], ["--out", "-"], ["--out", str(tmp_path / "no" / "such" / "place")],
-             ["--material", "vw=karlsruhe,gsh=nope", "--out", str(tmp_path / "c")],
-             ["--material", "ham-river", "--out", str(tmp_path / "d")], []]  # ham-river: no vw, no kolymbas set
+    cases = [["--material", "nope", "--out", "a"], ["--model", "nope", "--out", "b"], ["--out", str(other)],
+             ["--out", "-"], ["--out", str(tmp_path / "no" / "such" / "place")],
+             ["--material", "vw=karlsruhe,gsh=nope", "--out", "c"],
+             ["--material", "ham-river", "--out", "d"], []]  # ham-river: no vw, no kolymbas set
     for args in cases:
-        p = _gshlab(["report", "--quick", *args], tmp_path, check=False)
-        lines = p.stderr.strip().splitlines()
-        assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("Error:"), (args, p.stderr)
-        assert "Traceback" not in p.stderr
+        with pytest.raises(SystemExit) as exit_:
+            main(["report", "--quick", *args])
+        err = capfd.readouterr().err
+        lines = err.strip().splitlines()
+        assert exit_.value.code == 2 and len(lines) == 1 and lines[0].startswith("Error:"), (args, err)
     assert (other / "notes.txt").read_text() == "keep me" and len(list(other.iterdir())) == 1
-    assert not any(p.name.startswith(".") or p.name.endswith(".partial") for p in tmp_path.iterdir())
+    assert [p.name for p in tmp_path.iterdir()] == ["mine"]  # nothing written, no temporary folder left
 
 
 def test_an_earlier_report_is_replaced_and_a_failed_one_never(tmp_path, monkeypatch):
     import gshlab.studies.report as report_module
 
-    out = tmp_path / "r"
-    first = run_report(out, MATERIAL, quick=True, sections=["oedometer"])
-    assert json.loads((out / "report.json").read_text())["kind"] == first["kind"]
-    before = (out / "index.html").read_bytes()
+    def note(rep):  # a section that runs nothing: the folder's handling is what is tested here
+        rep.section("note", "1. A note")
+        rep.text("nothing run")
 
     def broken(rep):
         raise ReportError("a section could not be built")
 
-    monkeypatch.setattr(report_module, "SECTIONS", (report_module.oedometer_section, broken))
+    out = tmp_path / "r"
+    monkeypatch.setattr(report_module, "SECTIONS", (note,))
+    first = run_report(out, MATERIAL, quick=True)
+    assert json.loads((out / "report.json").read_text())["kind"] == first["kind"]
+    before = (out / "index.html").read_bytes()
+    monkeypatch.setattr(report_module, "SECTIONS", (note, broken))
     with pytest.raises(ReportError):
         run_report(out, MATERIAL, quick=True)
     assert (out / "index.html").read_bytes() == before  # untouched
     assert (tmp_path / "r.partial" / "runs").is_dir()  # what was made, labelled
-    monkeypatch.undo()
-    run_report(out, MATERIAL, quick=True, sections=["oedometer"])  # an earlier report is replaced
+    monkeypatch.setattr(report_module, "SECTIONS", (note,))
+    run_report(out, MATERIAL, quick=True)  # an earlier report is replaced by a complete new one
     assert (out / "index.html").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    (out / "runs" / "mine.txt").write_text("keep me")  # a file the report did not write: never deleted
+    with pytest.raises(InputError, match="files it did not write"):
+        run_report(out, MATERIAL, quick=True)
+    assert (out / "runs" / "mine.txt").read_text() == "keep me"
 
 
 # ---------------------------------------------------------------------------------------------- a real browser

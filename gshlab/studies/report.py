@@ -1461,21 +1461,28 @@ def render_html(report: dict, folder: Path) -> str:
 
 # ---------------------------------------------------------------------------------------------- the folder
 def check_out(out: Path) -> None:
-    """``--out DIR`` may be new, empty, or an earlier report (its report.json says so): anything else is refused
-    before anything runs, as is a place that cannot be written."""
+    """``--out DIR`` may be new, empty, or an earlier report holding only what that report wrote (its report.json
+    lists the files): anything else is refused before anything runs, as is a place that cannot be written — a
+    report never deletes a file it did not write."""
     if out.exists():
         if not out.is_dir():
             raise InputError(f"--out {out}: exists and is not a folder")
-        entries = list(out.iterdir())
-        if entries:
+        if any(out.iterdir()):
             marker = out / "report.json"
             try:
-                kind = json.loads(marker.read_text()).get("kind") if marker.is_file() else None
-            except (OSError, ValueError, AttributeError):
-                kind = None
-            if kind != MARKER:
+                earlier = json.loads(marker.read_text()) if marker.is_file() else {}
+            except (OSError, ValueError):
+                earlier = {}
+            if not isinstance(earlier, dict) or earlier.get("kind") != MARKER:
                 raise InputError(f"--out {out}: the folder holds other files and no earlier report (report.json): "
                                  "give a new or empty folder")
+            ours = set(earlier.get("files") or ())
+            foreign = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()
+                             and str(p.relative_to(out)) not in ours)
+            if foreign:
+                raise InputError(f"--out {out}: an earlier report, with files it did not write ({foreign[0]}"
+                                 f"{f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''}): move them, or "
+                                 "give a new folder")
     parent = out.resolve().parent
     if not parent.is_dir():
         raise InputError(f"--out {out}: the folder {parent} does not exist")
@@ -1535,9 +1542,10 @@ def run_report(out, material: str | None = None, model=DEFAULT_MODELS, quick: bo
             "sections": rep.sections, "numbers": rep.numbers,
             "commands": [{"command": s.text, "words": s.words, "files": s.files, "kind": s.kind, "test": s.test,
                           "options": s.given, "grid": s.grid, "seconds": s.seconds} for s in rep.steps]}
-        write_json(report, tmp / "report.json")
         (tmp / "commands.txt").write_text("".join(s.text + "\n" for s in rep.steps))
         (tmp / "index.html").write_text(render_html(report, tmp), encoding="utf-8")
+        report["files"] = sorted([str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file()] + ["report.json"])
+        write_json(report, tmp / "report.json")
     except InputError:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
