@@ -563,7 +563,7 @@ def _stop_text(rep: Report, key: str, meta: dict, df, col: str, sym: str, scale:
 def _metrics_table(rep: Report, key: str, title: str, table, step: Step) -> None:
     """A comparison table (``--metrics``) on the page: one row per metric, one column per model; missing values
     named below it."""
-    from ..tests_lab.units import shown
+    from ..tests_lab.units import comparison_cells, shown
 
     models = list(dict.fromkeys(table["model"]))
     rows = []
@@ -575,12 +575,7 @@ def _metrics_table(rep: Report, key: str, title: str, table, step: Step) -> None
             cells.append("—" if v is None else rep.num(f"{key}.{metric}.{mdl}", f * v, "", ".4g", command=step.text,
                                                        metric=metric, model=mdl, scale=f))
         rows.append(cells)
-    notes = []
-    for mdl, missing in table.attrs.get("left_out", {}).items():
-        by: dict = {}
-        for name, why in missing.items():
-            by.setdefault(why, []).append(name)
-        notes += [f"{mdl}: no {', '.join(n)} ({why})" for why, n in by.items()]
+    _, _, notes = comparison_cells(table)  # what each model has no value of, and why
     rep.table(key, title, [("metric", ""), ("unit", "")] + [(m, "") for m in models], rows,
               f"{step.text} (the --metrics table; units in the second column)", "; ".join(notes))
 
@@ -595,6 +590,22 @@ def _ends(row) -> str:
     return {"limit": f"stopped: {row['reason']}", "failed": f"FAILED: {row['reason']}"}.get(status, "the whole path")
 
 
+def _p0_density_key(rep: Report, p0s: list, dens: list) -> tuple[dict, dict, list]:
+    """The key of the figures over the campaign's p0 and densities: a colour per p0, a line style per e0, and their
+    legend handles."""
+    from matplotlib.lines import Line2D
+
+    from ..plot import _plt
+
+    cmap = _plt().get_cmap("viridis")
+    colour = {p: cmap(i / max(len(p0s) - 1, 1)) for i, p in enumerate(p0s)}
+    styles = dict(zip(dens, ["-", "--", ":"]))
+    handles = [Line2D([], [], color=colour[p], lw=2, label=f"p0 = {fmt(p, 'g')} kPa") for p in p0s]
+    handles += [Line2D([], [], color="k", ls=styles[e], label=f"e0 = {fmt(e, 'g')} ({_point_label(rep, dens, e)})")
+                for e in dens]
+    return colour, styles, handles
+
+
 def _scaling_figure(rep: Report, res, dens: list):
     import pandas as pd
 
@@ -603,10 +614,8 @@ def _scaling_figure(rep: Report, res, dens: list):
     plt = _plt()
     models = list(dict.fromkeys(res.frame["model"]))
     fig, ax = plt.subplots(2, len(models), figsize=(4.3 * len(models), 7.4), squeeze=False)
-    cmap = plt.get_cmap("viridis")
     p0s = sorted(set(res.frame["p0"]))
-    colour = {p: cmap(i / max(len(p0s) - 1, 1)) for i, p in enumerate(p0s)}
-    styles = dict(zip(dens, ["-", "--", ":"]))
+    colour, styles, handles = _p0_density_key(rep, p0s, dens)
     rows = []
     for j, model in enumerate(models):
         g = res.frame[res.frame["model"] == model]
@@ -625,9 +634,6 @@ def _scaling_figure(rep: Report, res, dens: list):
             a.grid(True, alpha=0.3)
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=colour[p], lw=2, label=f"p0 = {fmt(p, 'g')} kPa") for p in p0s]
-    handles += [Line2D([], [], color="k", ls=styles[e], label=f"e0 = {fmt(e, 'g')} ({_point_label(rep, dens, e)})")
-                for e in dens]
     handles.append(Line2D([], [], color="0.5", label="stopped at a named limit", **STOP_MARKER))
     title = f"drained triaxial compression on {', '.join(dict.fromkeys(rep.materials.values()))}"
     fig.suptitle(title, fontsize=11)
@@ -705,10 +711,8 @@ def _dilatancy_figure(rep: Report, res, dens: list):
     models = list(dict.fromkeys(res.frame["model"]))
     fig, ax = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.4), squeeze=False)
     ax = ax[0]
-    cmap = plt.get_cmap("viridis")
     p0s = sorted(set(res.frame["p0"]))
-    colour = {p: cmap(i / max(len(p0s) - 1, 1)) for i, p in enumerate(p0s)}
-    styles = dict(zip(dens, ["-", "--", ":"]))
+    colour, styles, handles = _p0_density_key(rep, p0s, dens)
     rows = []
     for j, model in enumerate(models):
         for (p0, e0), h in res.frame[res.frame["model"] == model].groupby(["p0", "e0"], sort=True):
@@ -730,8 +734,6 @@ def _dilatancy_figure(rep: Report, res, dens: list):
         ax[j].grid(True, alpha=0.3)
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=colour[p], lw=2, label=f"p0 = {fmt(p, 'g')} kPa") for p in p0s]
-    handles += [Line2D([], [], color="k", ls=styles[e], label=f"e0 = {fmt(e, 'g')}") for e in dens]
     handles.append(Line2D([], [], color="0.5", label="stopped at a named limit", **STOP_MARKER))
     title = "stress–dilatancy of drained triaxial compression (d > 0: dilation)"
     fig.suptitle(title, fontsize=11)
@@ -844,10 +846,8 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
     models = list(dict.fromkeys(s["model"]))
     fig, ax = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.6), squeeze=False)
     ax = ax[0]
-    cmap = plt.get_cmap("viridis")
     p0s = sorted(set(s["p0"]))
-    colour = {p: cmap(i / max(len(p0s) - 1, 1)) for i, p in enumerate(p0s)}
-    styles = dict(zip(dens, ["-", "--", ":"]))
+    colour, styles, handles = _p0_density_key(rep, p0s, dens)
     rows, data = [], []
     qmax = 3.0 * max(p0s)  # the panels show q up to 3 p0_max: beyond, a path ends at ▲ (runaways)
     for j, model in enumerate(models):
@@ -891,8 +891,6 @@ def _paths_figure(rep: Report, res, dens: list, step: Step):
         ax[j].grid(True, alpha=0.3)
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=colour[p], lw=2, label=f"p0 = {fmt(p, 'g')} kPa") for p in p0s]
-    handles += [Line2D([], [], color="k", ls=styles[e], label=f"e0 = {fmt(e, 'g')}") for e in dens]
     handles += [Line2D([], [], color="k", marker="o", mfc="white", ls="none", ms=7, label="phase transformation"),
                 Line2D([], [], color="0.5", label="stopped at a named limit", **STOP_MARKER),
                 Line2D([], [], color="0.5", marker="^", mec="k", ls="none", ms=8,
