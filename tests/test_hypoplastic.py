@@ -73,14 +73,14 @@ def e_between(model, p, frac):
 #: the round-off between them, δ ≲ 4u·e_d (u = 2⁻⁵³; measured ≤ 2.4u·e_d), moves f_d by α x^(α−1) δ/(e_c − e_d) —
 #: by (δ/(e_c − e_d))^α ≈ 1e-2 at x = 0 for α = 0.13, where the comparison asks for 1e-10. From FRAC_MIN up the shift
 #: stays below 1e-12 for every sand (checked in test_vw_at_the_edge_e_d, which tests the edge itself on its own).
-FRAC_MIN = 1e-4
+FRAC_MIN = 1e-4  # also the states' lower end: objectivity compares e_d(p) of a state and of its rotation (round-off)
 ROUND_OFF_ED = 4.0 * np.finfo(float).eps / 2  # δ/e_d: the relative round-off of e_d(p) between two computations
 
 angles = st.tuples(*(st.floats(0.0, 2 * math.pi) for _ in range(3)))
 unit6 = st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array).filter(lambda d: np.linalg.norm(d) > 0.1)
 states = st.fixed_dictionaries({
     "p": st.floats(5.0, 3000.0), "ratio": st.floats(0.0, 0.6), "lode": st.floats(0.0, 60.0), "angles": angles,
-    "frac": st.floats(0.0, 1.0), "D": unit6, "W": st.lists(st.floats(-1, 1), min_size=3, max_size=3).map(np.array)})
+    "frac": st.floats(FRAC_MIN, 1.0), "D": unit6, "W": st.lists(st.floats(-1, 1), min_size=3, max_size=3).map(np.array)})
 
 
 # ---------------------------------------------------------------------------------------------- the equations
