@@ -930,3 +930,635 @@ def test_an_admissible_run_writes_every_output(cli, here):
     code, out, err = cli("triaxial", *SMALL, "--csv", "out.csv", "--json", "out.json")
     assert code == 0 and files(here) == ["out.csv", "out.json"]
     assert q_end("out.csv") == pytest.approx(Q_SMALL, rel=1e-6) and json.loads(Path("out.json").read_text())["models"]
+
+
+# ================================================================================================ issue #27, items 7-14
+# ------------------------------------------------------------------------------------------------ 7. signals
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+def _wait_for(condition, timeout: float = 120.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def _ended_by(sig: int, code: int, err: bytes) -> bool:
+    """Exit 128 + sig with the one ``Error:`` line of that signal (and the run's own warnings), no traceback."""
+    want = "Error: interrupted" if sig == signal.SIGINT else f"Error: stopped by signal {sig}"
+    lines = err.decode().strip().splitlines()
+    return code == 128 + sig and lines[-1] == want and "Traceback" not in err.decode() and all(
+        ln.startswith("gshlab: ") for ln in lines[:-1])
+
+
+LONG_RUNS = {"cyclic": ("cyclic", "--model", "vw+igs", "--cycles", "3000", "--csv", "o.csv"),
+             "dss": ("dss", "--cyclic", "--gamma-amplitude", "1e-4", "--model", "vw+igs", "--cycles", "3000", "--csv", "o.csv")}
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+@pytest.mark.parametrize("sig, run", [(signal.SIGTERM, "cyclic"), (signal.SIGINT, "cyclic"),
+                                      (signal.SIGHUP, "cyclic"), (signal.SIGTERM, "dss")])
+def test_a_signal_in_the_middle_of_a_compiled_run_ends_it_cleanly(tmp_path, sig, run):
+    """Issue #27 item 7: a signal arriving while a kernel runs crashed the process (exit 139, numba boxing the
+    kernel's named tuple by calling Python, whose failure it does not check). The run is well inside its integration
+    when the signal comes (3 s of CPU, of some 20 s), and almost all of that time is spent in kernels."""
+    proc = _gshlab(*LONG_RUNS[run], cwd=tmp_path)
+    assert _wait_for(lambda: proc.poll() is not None or _cpu_seconds(proc.pid) > 3.0)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    assert _ended_by(sig, proc.returncode, err), (proc.returncode, err)
+    assert files(tmp_path) == []  # no table, no temporary file
+
+
+def _program(folder: Path, prelude: str, *args) -> subprocess.Popen:
+    """``gshlab ARGS`` as the program (``python -m gshlab``), after ``prelude`` (Python code: patches that stop the
+    process with SIGSTOP at the moment a test wants to deliver a signal)."""
+    script = folder.parent / f"{folder.name}-program.py"
+    script.write_text("import os, signal, sys, runpy\n" + prelude + f"\nsys.argv = ['gshlab', *{list(args)!r}]\n"
+                      "runpy.run_module('gshlab', run_name='__main__', alter_sys=True)\n")
+    return subprocess.Popen([sys.executable, str(script)], cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _deliver(proc: subprocess.Popen, *sigs) -> None:
+    """Once ``proc`` has stopped itself: the signals, then SIGCONT (they are handled where it stopped)."""
+    assert _wait_for(lambda: _state(proc.pid) in ("T", "Z", "gone"), 60), proc.communicate()
+    assert _state(proc.pid) == "T", proc.communicate()
+    for s in sigs:
+        proc.send_signal(s)
+    proc.send_signal(signal.SIGCONT)
+
+
+STOP_SELF = "os.kill(os.getpid(), signal.SIGSTOP)"
+#: stop while the command line loads (click is imported after the handlers are installed)
+AT_IMPORT = f"""
+class _StopAtClick:
+    def find_spec(self, name, path=None, target=None):
+        if name == "click":
+            sys.meta_path.remove(self)
+            {STOP_SELF}
+sys.meta_path.insert(0, _StopAtClick())
+"""
+#: stop at interpreter shutdown, the command done
+AT_SHUTDOWN = f"import atexit\natexit.register(lambda: {STOP_SELF})"
+#: stop at the first rename of the command's outputs (every temporary file complete)
+AT_RENAME = f"""
+_replace, _renaming = os.replace, []
+def _stop_at_rename(src, dst):
+    if not _renaming:
+        _renaming.append(src)
+        {STOP_SELF}
+    return _replace(src, dst)
+os.replace = _stop_at_rename
+"""
+#: stop when the outputs, all complete in their temporary files, are about to be committed; then before the first
+#: temporary file is removed
+AT_COMMIT = f"""
+import gshlab.io as _io
+_commit, _remove, _temporary = _io._Stage.commit, os.remove, []
+def _stop_at_commit(self):
+    _temporary.extend(f[0] for f in self.files)
+    {STOP_SELF}
+    return _commit(self)
+def _stop_at_removal(path):
+    if path in _temporary:
+        _temporary.clear()
+        {STOP_SELF}
+    return _remove(path)
+_io._Stage.commit, os.remove = _stop_at_commit, _stop_at_removal
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_command_line_loads_is_an_exit_code_not_a_traceback(tmp_path, sig):
+    proc = _program(tmp_path, AT_IMPORT, "triaxial", *SMALL, "--csv", "out.csv")
+    _deliver(proc, sig)
+    out, err = proc.communicate(timeout=60)
+    assert _ended_by(sig, proc.returncode, err) and out == b"", (proc.returncode, err)
+    assert files(tmp_path) == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
+def test_a_signal_at_interpreter_shutdown_is_the_signal_s_exit_code_with_the_outputs_complete(tmp_path, sig):
+    proc = _program(tmp_path, AT_SHUTDOWN, "triaxial", *SMALL, "--csv", "out.csv")
+    _deliver(proc, sig)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig and b"Traceback" not in err, (proc.returncode, err)
+    assert files(tmp_path) == ["out.csv"] and q_end(tmp_path / "out.csv") == pytest.approx(Q_SMALL, rel=1e-6)
+    assert b"q_max" in out  # the summary was out before the signal
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_second_signal_during_the_cleanup_of_the_first_is_ignored(tmp_path):
+    (tmp_path / "out.csv").write_text("precious\n")
+    proc = _program(tmp_path, AT_COMMIT, "triaxial", *SMALL, "--csv", "out.csv")
+    _deliver(proc, signal.SIGTERM)  # the table complete in its temporary file: stopped before the rename
+    _deliver(proc, signal.SIGINT)  # the temporary file about to be removed
+    out, err = proc.communicate(timeout=60)
+    assert _ended_by(signal.SIGTERM, proc.returncode, err), (proc.returncode, err)
+    assert files(tmp_path) == ["out.csv"] and (tmp_path / "out.csv").read_text() == "precious\n"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_sigterm_then_sigint_to_a_sweep_leave_no_traceback_and_no_process(tmp_path):
+    grid = "p0=" + ",".join(str(50 + i) for i in range(2000))
+    proc = _gshlab("sweep", "triaxial", "--model", "elastic", "--material", "reference-elastic", "--axial-strain",
+                   "0.001", "--points", "3", "--grid", grid, "--jobs", "2", "--batch", "5", "-q", "--csv", "s.csv",
+                   cwd=tmp_path)
+    assert _wait_for(lambda: len(_workers(proc.pid)) == 2 or proc.poll() is not None, 90)
+    kids = _children(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    first = signal.SIGINT if proc.returncode == 130 else signal.SIGTERM  # the one handled first wins
+    assert _ended_by(first, proc.returncode, err), (proc.returncode, err)
+    assert _wait_for(lambda: not any(_alive(k) for k in kids), 15)
+    assert files(tmp_path) == []
+
+
+def _numba_unpickle(handler, signum):
+    """Named as numba's helper that boxes a compiled function's value by calling Python."""
+    return handler(signum, sys._getframe())
+
+
+def test_the_handler_raises_a_signal_only_outside_numba_s_boxing(monkeypatch):
+    from gshlab.cli import signals
+
+    seen = []
+    old = signal.signal(signal.SIGUSR1, lambda s, f: seen.append(s))
+    monkeypatch.setattr(signals, "_phase", "run")
+    try:
+        assert _numba_unpickle(signals._handler, signal.SIGUSR1) is None  # not raised there: handled again later
+        assert _wait_for(lambda: seen, 10) and seen == [signal.SIGUSR1] and signals._phase == "run"
+        with pytest.raises(signals.Stopped):
+            signals._handler(signal.SIGUSR1, sys._getframe())
+        assert signals._phase == "stopping"
+        assert signals._handler(signal.SIGTERM, sys._getframe()) is None  # later signals: the cleanup goes on
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+
+
+BOXING = """
+import os, signal, sys, threading, time
+from collections import namedtuple
+import numba
+Out = namedtuple("Out", ["a", "b"])
+
+@numba.njit(nogil=True)
+def busy(n):
+    x = 0.0
+    for i in range(n):
+        x += (i % 7) * 1e-9
+    return Out(x, n)
+
+busy(10)
+n = 1
+while True:  # a call of about 0.3 s
+    t = time.perf_counter(); busy(n); dt = time.perf_counter() - t
+    if dt > 0.3:
+        break
+    n *= 2
+if sys.argv[1] == "gshlab":
+    from gshlab.cli import signals
+    signals._phase = "run"
+    signal.signal(signal.SIGUSR1, signals._handler)
+else:
+    def plain(s, f):
+        raise RuntimeError("signal")
+    signal.signal(signal.SIGUSR1, plain)
+threading.Thread(target=lambda: (time.sleep(0.1), os.kill(os.getpid(), signal.SIGUSR1))).start()
+try:
+    busy(n)
+    time.sleep(2.0)  # the signal is raised by then
+except BaseException as e:
+    print(type(e).__name__)
+"""
+
+
+@pytest.mark.parametrize("handler", ["raising", "gshlab"])
+def test_numba_boxing_a_named_tuple_crashes_under_a_raising_handler_but_not_under_gshlab_s(tmp_path, handler):
+    """The mechanism of item 7, alone: a signal pending when a compiled function returns a named tuple is handled
+    inside numba's Python helper that unpickles the tuple's class; a handler that raises there makes numba call
+    NULL (a segfault). gshlab's handler raises it after the helper returns."""
+    from gshlab import jit
+
+    if jit.backend() != "numba":
+        pytest.skip("pure-Python kernels")
+    (tmp_path / "boxing.py").write_text(BOXING)
+    proc = subprocess.run([sys.executable, "boxing.py", handler], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120, env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
+    if handler == "raising":
+        assert proc.returncode == -signal.SIGSEGV, (proc.returncode, proc.stderr)
+    else:
+        assert proc.returncode == 0 and proc.stdout.strip() == "Stopped", (proc.returncode, proc.stderr)
+
+
+def test_a_segment_in_bounded_kernel_calls_gives_the_same_numbers(monkeypatch):
+    """The segment loop pauses after a budget of right-hand sides and resumes exactly: a budget of a few
+    evaluations (a pause every step or so) gives every number bit for bit, adaptive, fixed-step and implicit."""
+    from gshlab.engine import segment
+
+    runs = [lambda: gshlab.cyclic(model="vw+igs", cycles=1, points_per_cycle=8),
+            lambda: gshlab.triaxial(model="gsh", axial_strain=0.02, points=5, integrator="sdirk4"),
+            lambda: gshlab.triaxial(model="vw", drained=False, axial_strain=0.02, points=5, integrator="rk4"),
+            lambda: gshlab.oedometer(model="kolymbas", points=5, integrator="fehlberg23")]
+    for run in runs:
+        whole = run()
+        monkeypatch.setattr(segment, "EVALS_PER_CALL", 13)
+        paused = run()
+        monkeypatch.undo()
+        assert whole.shape == paused.shape
+        assert np.array_equal(whole.select_dtypes("number").to_numpy(), paused.select_dtypes("number").to_numpy())
+        a, b = whole.attrs["gshlab"], paused.attrs["gshlab"]
+        assert (a["steps"], a["rhs_evals"]) == (b["steps"], b["rhs_evals"])
+
+
+# ------------------------------------------------------------------------------------------------ 9. input files
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/dev/zero, FIFOs")
+@pytest.mark.parametrize("source", ["/dev/zero", "fifo"])
+@pytest.mark.parametrize("how", ["run", "params", "campaign", "table"])
+def test_an_input_file_that_is_no_regular_file_is_refused_at_once(cli, here, source, how):
+    """``gshlab run /dev/zero`` read without limit (MemoryError); a FIFO blocked for ever: input files are read only
+    if they are regular files, within a size cap."""
+    name = source
+    if source == "fifo":
+        os.mkfifo(here / "pipe")
+        name = str(here / "pipe")
+    args = {"run": ("run", name), "params": ("triaxial", *SMALL, "--params", name),
+            "campaign": ("calibrate", "--campaign", name),
+            "table": ("run", toml(here, f'model = "vw"\n[[segment]]\ntable = "{name}"\ncolumns = {{ eps_a = "x" }}\n'
+                                        'sig_r = "hold"\n'))}[how]
+    t0 = time.monotonic()
+    code, out, err = cli(*args)
+    assert refused(code, err) and ("FIFO" in err or "device" in err), (code, err)
+    assert time.monotonic() - t0 < 30
+
+
+def test_an_input_file_beyond_its_size_cap_is_refused_unread(cli, here, monkeypatch):
+    from gshlab import inputs
+
+    monkeypatch.setattr(inputs, "MAX_TOML_BYTES", 1000)
+    name = toml(here, 'model = "vw"\n' + SEGMENT + "# " + "x" * 2000 + "\n")
+    code, out, err = cli("run", name)
+    assert refused(code, err) and "at most" in err and "MiB" in err
+
+
+def test_a_regular_input_file_is_read_as_before(cli, here):
+    toml(here, "hs = 1000.0\n", "p.toml")
+    code, out, err = cli("triaxial", *SMALL, "--params", "p.toml", "--csv", "out.csv")
+    assert code == 0, err
+    want = gshlab.triaxial(model="vw", axial_strain=0.01, points=3, params={"hs": 1000.0})["q"].iloc[-1]
+    assert q_end("out.csv") == pytest.approx(want, rel=1e-9) and want != pytest.approx(Q_SMALL, rel=1e-3)
+
+
+# ------------------------------------------------------------------------------------------------ 11, 12. numbers
+HUGE = "1" + "0" * 400
+
+
+def _campaign(folder: Path, test_extra: str = "", top: str = "") -> str:
+    _measured(folder)
+    return toml(folder, f'model = "vw"\nmaterial = "karlsruhe"\nfit = ["hs"]\n{top}\n[[test]]\nname = "T"\n'
+                        f'kind = "triaxial"\nfile = "m.csv"\ne0 = 0.69\n{test_extra or "p0 = 100.0"}\n'
+                        'columns = { eps_a = "eps_a", q = "q" }\n', "c.toml")
+
+
+@pytest.mark.parametrize("make", [
+    lambda f: ("run", toml(f, f'model = "vw"\n{SEGMENT}[start]\np0 = {HUGE}\n')),
+    lambda f: ("run", toml(f, f'model = "vw"\ntol = {HUGE}\n{SEGMENT}')),
+    lambda f: ("run", toml(f, f'model = "vw"\n[[segment]]\neps_a = {{by = {HUGE}}}\nsig_r = "hold"\n')),
+    lambda f: ("run", toml(f, f'model = "vw"\n{SEGMENT}duration = {HUGE}\n')),
+    lambda f: ("run", toml(f, f'model = "vw"\n{SEGMENT}spin = [{HUGE}, 0, 0]\n')),
+    lambda f: ("run", toml(f, f'model = "vw"\n{SEGMENT}stop = "q >= {HUGE}"\n')),
+    lambda f: ("triaxial", *SMALL, "--params", toml(f, f"hs = {HUGE}\n", "p.toml")),
+    lambda f: ("triaxial", *SMALL, "--param", f"hs={HUGE}"),
+    lambda f: ("calibrate", "--campaign", _campaign(f, f"p0 = {HUGE}")),
+    lambda f: ("calibrate", "--campaign", _campaign(f, top=f"[bounds]\nhs = [1000.0, {HUGE}]")),
+    lambda f: ("triaxial", *SMALL, "--csv", "x" * 300 + ".csv"),
+    lambda f: ("triaxial", *SMALL, "--csv", "d" * 300 + "/out.csv"),
+], ids=["start-p0", "tol", "by", "duration", "spin", "stop", "params-file", "param", "campaign-p0", "campaign-bound",
+        "long-name", "long-folder"])
+def test_a_huge_integer_or_a_long_name_is_bad_input_not_an_internal_error(cli, here, make):
+    args = make(here)
+    code, out, err = cli(*args)
+    assert refused(code, err) and "internal error" not in err, (args[:3], code, err)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: gshlab.triaxial(model="vw", p0=10**400), lambda: gshlab.triaxial(model="vw", max_steps=10**400),
+    lambda: gshlab.moduli(model="vw", sigma_v=b"100"), lambda: gshlab.moduli(model="vw", sigma_v=bytearray(b"1")),
+    lambda: gshlab.run({"model": "vw", "segment": [{"eps_a": {"by": b"0.1"}, "sig_r": "hold"}]}),
+    lambda: gshlab.run({"model": "vw", "segment": [{"eps_a": {"by": "0.1"}, "sig_r": "hold"}]}),
+    lambda: gshlab.run({"model": "vw", "segment": [{"eps_a": {"by": 0.01}, "sig_r": "hold"}], "start": {"p0": "100"}}),
+    lambda: gshlab.Start.isotropic(10**400, 0.7), lambda: gshlab.Start.isotropic("100", 0.7),
+], ids=["p0-huge", "max_steps-huge", "bytes", "bytearray", "by-bytes", "by-text", "start-text", "Start-huge",
+        "Start-text"])
+def test_the_python_api_takes_numbers_only_through_the_one_validator(call):
+    with pytest.raises(InputError):
+        call()
+
+
+def test_a_text_number_in_a_run_file_control_is_refused(cli, here):
+    name = toml(here, 'model = "vw"\n[[segment]]\neps_a = { by = "0.1" }\nsig_r = "hold"\n')
+    assert_refused_nothing_written(cli, here, "run", name, "--csv", "out.csv")
+
+
+def test_a_campaign_s_global_search_is_true_or_false(here):
+    camp = _campaign(here)
+    with pytest.raises(InputError, match="global_search must be true or false"):
+        gshlab.calibrate_campaign(camp, global_search="yes")
+
+
+@pytest.mark.parametrize("value, ok", [(1e300, False), (-(10**400), False), (np.float64(5800.0), True),
+                                       (np.int64(5800), True), (np.bool_(True), False), (b"5800", False),
+                                       ("5800", False), (float("nan"), False), (5800, True)])
+def test_the_one_validator(value, ok):
+    from gshlab.inputs import number
+
+    if ok:
+        assert number(value, "hs", 0.0, 1e6, low_open=True) == 5800.0
+    else:
+        with pytest.raises(InputError, match="^hs "):
+            number(value, "hs", 0.0, 1e6, low_open=True)
+
+
+def test_the_segment_buffers_hold_exactly_the_arrays_the_allocators_make():
+    """The segment loop keeps its workspaces in two flat buffers (so that a paused call resumes): their views have
+    the shapes and types of gshlab.engine.steppers.new_step_work and gshlab.engine.rhs.new_work, and none overlaps
+    another."""
+    from gshlab.engine.rhs import new_work
+    from gshlab.engine.segment import LOOP_SIZE, _views, buffer_sizes
+    from gshlab.engine.steppers import new_step_work
+
+    def py(f):
+        return getattr(f, "py_func", f)
+
+    for s, ny, implicit in [(7, 19, False), (5, 15, True), (2, 13, False)]:
+        nf, ni = buffer_sizes(s, ny, ny - 7, implicit)
+        loop, y, fy, sw, work = py(_views)(np.zeros(nf), np.zeros(ni, dtype=np.int64), s, ny, ny - 7, implicit)
+        for got, want in ((sw, py(new_step_work)(s, ny, implicit)), (work, new_work(ny - 7))):
+            assert got._fields == want._fields
+            for name, a, b in zip(got._fields, got, want):
+                assert (a.shape, a.dtype, a.flags.c_contiguous) == (b.shape, b.dtype, True), name
+        views = [loop, y, fy, *sw, *work]
+        assert sum(v.size for v in views if v.dtype == float) == nf and loop.size == LOOP_SIZE
+        assert sum(v.size for v in views if v.dtype != float) == ni
+        assert not any(np.shares_memory(a, b) for i, a in enumerate(views) for b in views[i + 1:])
+
+
+# ------------------------------------------------------------------------------------------------ 8. budgets
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_stopped_worker_is_replaced_and_its_batch_runs_again(monkeypatch):
+    """A SIGSTOPped worker made the sweep wait for ever: a worker that shows no sign of life (its watchdog thread
+    writes the time into shared memory) is killed after HEARTBEAT_TIMEOUT and its batch runs in a fresh one."""
+    from gshlab.studies import sweep as sw
+
+    monkeypatch.setattr(sw, "HEARTBEAT_TIMEOUT", 3.0)
+    batches = _small_batches(8, 2)
+    stopped = []
+
+    class StopWorkersOnce(sw.Progress):
+        def update(self, n):  # the first batch came back: stop every worker (one is busy with the next)
+            super().update(n)
+            if not stopped:
+                for pid in _workers(os.getpid()):
+                    os.kill(pid, signal.SIGSTOP)
+                    stopped.append(pid)
+
+    t0 = time.monotonic()
+    packs, _ = sw.execute_local(batches, 2, StopWorkersOnce(8, 1, enabled=False))
+    assert stopped and time.monotonic() - t0 < 120
+    assert [e for p in packs for e in p.errors] == []
+    assert sorted(r["point"] for p in packs for r in p.summary) == list(range(8))
+    assert not any(_alive(pid) for pid in stopped) and _workers(os.getpid()) == []
+
+
+def test_a_worker_of_a_stopped_sweep_is_not_taken_for_frozen():
+    """The sweep's own pause (Ctrl-Z stops the whole process group) is no worker's fault: a wait that took far
+    longer than asked renews every worker's time; otherwise a heartbeat unmoved for HEARTBEAT_TIMEOUT is frozen."""
+    from types import SimpleNamespace
+
+    from gshlab.studies import sweep as sw
+
+    class Worker:
+        def __init__(self, beat):
+            self.beat, self.alive_at = SimpleNamespace(value=beat), (1.0, now - 2 * sw.HEARTBEAT_TIMEOUT)
+
+    pool = sw._Workers.__new__(sw._Workers)
+    now = time.monotonic()
+    stale, beating = Worker(1.0), Worker(2.0)
+    pool.jobs = {stale: None, beating: None}
+    assert pool.frozen([], now - sw.WATCHDOG_SECONDS, now) == [stale]
+    assert beating.alive_at == (2.0, now)
+    assert pool.frozen([stale], now - sw.WATCHDOG_SECONDS, now) == []  # it just spoke
+    assert pool.frozen([], now - 100.0, now) == [] and stale.alive_at == (1.0, now)  # this process was stopped
+
+
+def test_a_run_file_asking_for_billions_of_rows_is_refused_before_it_allocates(cli, here):
+    blocks = '[[segment.block]]\neps_a = {by = 1e-4}\nsig_r = "hold"\npoints = 100000\n' * 2
+    name = toml(here, f'model = "vw"\n[[segment]]\nrepeat = 100000\n{blocks}')
+    t0 = time.monotonic()
+    err = assert_refused_nothing_written(cli, here, "run", name, "--csv", "out.csv")
+    assert "2e+10 output rows" in err and "GB" in err and "--max-rows" in err
+    assert time.monotonic() - t0 < 60
+
+
+def test_a_sweep_asking_for_too_many_rows_is_refused_before_any_point_runs(cli, here):
+    grid = "p0=" + ",".join(str(50 + i) for i in range(1000))
+    err = assert_refused_nothing_written(cli, here, "sweep", "triaxial", "--model", "vw", "--points", "100000",
+                                         "-q", "--grid", grid, "--csv", "s.csv")
+    assert "1e+08 output rows" in err and "--max-rows" in err
+
+
+@pytest.mark.parametrize("cap, code", [("10", 0), ("4", 0), ("3", 2)])
+def test_max_rows_is_the_cap_of_the_rows_a_command_makes(cli, here, cap, code):
+    got, out, err = cli("triaxial", *SMALL, "--max-rows", cap, "--csv", "out.csv")  # 3 points + the start: 4 rows
+    assert got == code, err
+    assert (here / "out.csv").exists() == (code == 0)
+
+
+@pytest.mark.parametrize("model", ["vw", "gsh"])
+def test_the_memory_estimate_of_a_run_is_neither_far_below_nor_far_above_what_it_takes(model):
+    """Estimates are tested from both sides: the peak memory (Python's and NumPy's allocations, traced) a run of
+    100 000 rows adds beside a run of 4, against the estimate a refusal would quote."""
+    import tracemalloc
+
+    from gshlab.tests_lab.common import build_model, row_bytes
+
+    def peak(points: int) -> int:
+        tracemalloc.start()
+        try:
+            gshlab.triaxial(model=model, axial_strain=0.01, points=points)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    peak(3)  # kernels loaded, caches filled
+    taken = peak(100_000) - peak(3)
+    estimated = (100_000 - 3) * row_bytes(build_model(model).nq)
+    assert 0.5 < estimated / taken < 2.0, (estimated, taken)
+
+
+def test_a_run_past_its_wall_time_budget_stops_named_with_its_data_saved(cli, here):
+    t0 = time.monotonic()
+    code, out, err = cli("cyclic", "--model", "vw+igs", "--cycles", "3000", "--max-seconds", "1.5", "--csv", "o.csv",
+                         "--json", "o.json")
+    assert time.monotonic() - t0 < 60
+    assert code == 1 and "time_budget" in err and "wall-time budget" in err, err
+    assert files(here) == ["o.partial.csv", "o.partial.json"]
+    meta = json.loads((here / "o.partial.json").read_text())
+    assert meta["partial"] and meta["stopped"]["reason"] == "time_budget" and meta["stopped"]["kind"] == "failure"
+    rows = pd.read_csv(here / "o.partial.csv")
+    assert 1 < len(rows) < 3000 * 40 and np.isfinite(rows.select_dtypes("number").to_numpy()).all()
+
+
+def test_the_wall_time_budget_in_python_and_in_a_run_file(here):
+    df = gshlab.cyclic(model="vw+igs", cycles=3000, max_seconds=1.0)
+    assert df.attrs["gshlab"]["stopped"]["reason"] == "time_budget"
+    doc = {"model": "vw", "max_seconds": 1e-6, "segment": [{"eps_a": {"by": 0.01}, "sig_r": "hold", "points": 3}] * 3}
+    run = gshlab.run(doc)
+    assert run.attrs["gshlab"]["stopped"]["reason"] == "time_budget"
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "abc", "1e10"])
+def test_a_bad_wall_time_budget_is_refused(cli, here, value):
+    assert_refused_nothing_written(cli, here, "triaxial", *SMALL, "--max-seconds", value, "--csv", "out.csv")
+
+
+# ------------------------------------------------------------------------------------------------ 10. all outputs
+def test_an_output_on_a_full_disk_leaves_every_other_output_untouched(cli, here):
+    """With --csv on a normal disk and --json on a full one (/dev/full: every write fails with ENOSPC) the CSV was
+    replaced and the JSON failed: now nothing is renamed until every output is complete."""
+    (here / "out.csv").write_text("precious\n")
+    code, out, err = cli("triaxial", *SMALL, "--csv", "out.csv", "--json", "/dev/full")
+    assert code == 1 and "No space left on device" in err, err
+    assert files(here) == ["out.csv"] and (here / "out.csv").read_text() == "precious\n"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_FSIZE")
+def test_an_output_that_cannot_be_completed_commits_no_output(tmp_path):
+    """A file-size limit lets the small CSV through and stops the larger JSON (EFBIG): a real write failure on a
+    regular file. The figure and the CSV stay as they were."""
+    import resource
+
+    for name in ("out.csv", "out.json", "out.png"):
+        (tmp_path / name).write_text("precious\n")
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+
+    proc = subprocess.run([sys.executable, "-m", "gshlab", "triaxial", *SMALL, "--csv", "out.csv", "--json",
+                           "out.json", "--plot", "out.png"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120, preexec_fn=limit)
+    assert proc.returncode == 1 and "File too large" in proc.stderr, proc.stderr
+    assert files(tmp_path) == ["out.csv", "out.json", "out.png"]
+    assert all((tmp_path / n).read_text() == "precious\n" for n in files(tmp_path))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_signal_while_the_outputs_are_renamed_leaves_them_all_new(tmp_path):
+    for name in ("out.csv", "out.json"):
+        (tmp_path / name).write_text("precious\n")
+    proc = _program(tmp_path, AT_RENAME, "triaxial", *SMALL, "--csv", "out.csv", "--json", "out.json")
+    _deliver(proc, signal.SIGTERM)  # at the first of the two renames
+    out, err = proc.communicate(timeout=60)
+    assert _ended_by(signal.SIGTERM, proc.returncode, err), (proc.returncode, err)
+    assert files(tmp_path) == ["out.csv", "out.json"]
+    assert q_end(tmp_path / "out.csv") == pytest.approx(Q_SMALL, rel=1e-6)
+    assert json.loads((tmp_path / "out.json").read_text())["models"] == ["vw"]
+
+
+def test_stdout_gets_its_output_after_the_files_are_complete(cli, here):
+    (here / "out.json").write_text("precious\n")
+    code, out, err = cli("triaxial", *SMALL, "--csv", "-", "--json", "/dev/full")
+    assert code == 1 and out == "" and (here / "out.json").read_text() == "precious\n"
+
+
+# ------------------------------------------------------------------------------------------------ 13. contradictions
+@pytest.mark.parametrize("args", [
+    ("--material", "vw=karlsruhe,vw=toyoura"), ("--effects", "all,auto"), ("--effects", "auto,all"),
+    ("--effects", ""), ("--effects", " , "), ("--params", ""), ("--model", "vw+"), ("--model", "vw++igs"),
+    ("--model", "+igs"), ("--csv", " "), ("--csv", ""), ("--json", "   "),
+], ids=lambda a: " ".join(a))
+def test_contradictions_and_empty_values_are_refused(cli, here, args):
+    base = [a for a in SMALL]
+    if args[0] == "--model":
+        base = base[2:]
+    err = assert_refused_nothing_written(cli, here, "triaxial", *base, *args)
+    if args[0] == "--csv":
+        assert "folder" not in err and "file name" in err
+
+
+@pytest.mark.parametrize("line", ['effects = ""', "effects = []", 'effects = ["auto", "all"]',
+                                  'material = "vw=karlsruhe,vw=toyoura"'])
+def test_contradictions_in_a_run_file_are_refused(cli, here, line):
+    assert_refused_nothing_written(cli, here, "run", toml(here, f'model = "vw"\n{line}\n{SEGMENT}'), "--csv", "o.csv")
+
+
+@pytest.mark.parametrize("start", ["sig_a = 100\nsig_r = 0", "sig_a = 0\nsig_r = 100", "p0 = 0", "e0 = 0",
+                                   "p0 = 100001"])
+def test_a_run_file_start_has_the_command_line_s_ranges(cli, here, start):
+    assert_refused_nothing_written(cli, here, "run", toml(here, f'model = "vw"\n{SEGMENT}[start]\n{start}\n'),
+                                   "--csv", "out.csv")
+
+
+@pytest.mark.parametrize("control", ["eps_a = {by = 5}", "eps_a = {by = -1}", "eps_a = {to = 1.5}",
+                                     "sig_a = {to = 1e6}", "eps_12 = {by = 2}", "q = {by = -2e5}"])
+def test_a_control_moves_by_or_to_what_an_element_test_can_mean(cli, here, control):
+    name = toml(here, f'model = "vw"\n[[segment]]\n{control}\nsig_r = "hold"\npoints = 3\n')
+    assert_refused_nothing_written(cli, here, "run", name, "--csv", "out.csv")
+
+
+def test_text_nan_in_a_measured_table_is_not_a_measurement(cli, here):
+    (here / "m.csv").write_text("strain\n0.001\nnan\n0.002\n")
+    name = toml(here, 'model = "vw"\n[[segment]]\ntable = "m.csv"\ncolumns = { eps_a = "strain" }\nsig_r = "hold"\n')
+    err = assert_refused_nothing_written(cli, here, "run", name, "--csv", "out.csv")
+    assert "'nan' is not a number" in err
+
+
+def test_a_blank_row_of_a_measured_table_is_still_skipped(cli, here):
+    (here / "m.csv").write_text("strain\n0.001\n\n0.002\n")
+    name = toml(here, 'model = "vw"\n[[segment]]\ntable = "m.csv"\ncolumns = { eps_a = "strain" }\nsig_r = "hold"\n')
+    code, out, err = cli("run", name, "--csv", "out.csv")
+    assert code == 0, err
+
+
+# ------------------------------------------------------------------------------------------------ 14. messages
+def test_a_dangling_link_as_output_names_the_folder_it_points_into(cli, here):
+    os.symlink("nowhere/x.csv", here / "link.csv")
+    err = assert_refused_nothing_written(cli, here, "triaxial", *SMALL, "--csv", "link.csv")
+    assert "link to nowhere/x.csv" in err and str(here / "nowhere") in err
+
+
+def test_an_absurd_parameter_is_blamed_in_one_line(cli, here):
+    code, out, err = cli("triaxial", "--model", "gsh", "--axial-strain", "0.01", "--points", "3", "--param",
+                         "A0=1e300", "--csv", "out.csv")
+    assert refused(code, err) and "A0" in err and "RuntimeWarning" not in err, err
+
+
+def test_the_docs_give_the_spin_limit_the_code_has():
+    from gshlab.tests_lab.runfile import SPIN_MAX
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "paths.md").read_text()
+    lines = [ln for ln in text.splitlines() if "spin" in ln and ("magnitude" in ln or "within" in ln)]
+    assert len(lines) == 2 and all(f"{SPIN_MAX:.0f}" in ln and "1e4" not in ln for ln in lines), lines
+
+
+@pytest.mark.parametrize("args", [("--param", "hs=1e400"), ("--p0", "1e-400"), ("--param", "hs=1e-400"),
+                                  ("--p0", "1" + "0" * 400)])
+def test_a_number_typed_beyond_a_float_is_refused_not_rounded_to_inf_or_zero(cli, here, args):
+    err = assert_refused_nothing_written(cli, here, "triaxial", *SMALL, *args, "--csv", "out.csv")
+    assert "inf" not in err.split(":", 1)[1]
