@@ -16,7 +16,8 @@ from .. import jit
 from ..errors import InputError
 from ..models.base import Model
 from .status import (STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_NAMES, STATUS_NO_CONVERGENCE, STATUS_NO_SOLUTION,
-                     STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, STATUS_STOP, STATUS_UNDERFLOW, STATUS_UNROUTED)
+                     STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, STATUS_STOP, STATUS_TIME_BUDGET,
+                     STATUS_UNDERFLOW, STATUS_UNROUTED)
 from .control import ControlProblem
 from .events import STRESS_RANGE, EventSpec, event_function
 from .integrators import DEFAULT, get_integrator
@@ -46,6 +47,7 @@ class Problem:
     max_steps: int
     model: Model
     segment: Segment
+    deadline: float | None = None  # time.monotonic() past which the run stops (STATUS_TIME_BUDGET), None: none
     _work: Work | None = None  # workspace of the compiled rhs, made on first use
 
     @property
@@ -74,7 +76,8 @@ def state_functional(sig: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.concatenate([sig, y[:6], y[6:7]])
 
 
-def build_problem(model: Model, seg: Segment, y: np.ndarray, max_steps: int = DEFAULT_MAX_STEPS) -> Problem:
+def build_problem(model: Model, seg: Segment, y: np.ndarray, max_steps: int = DEFAULT_MAX_STEPS,
+                  deadline: float | None = None) -> Problem:
     e, q = float(y[6]), y[7:]
     x = state_functional(model.stress(q, e), y)
     rows = seg.rows()
@@ -110,7 +113,7 @@ def build_problem(model: Model, seg: Segment, y: np.ndarray, max_steps: int = DE
         starts.append(starts[-1] + v.size)
     blk = np.array(starts, dtype=np.int64)
     floor = np.array([STRAIN_FLOOR, VOID_FLOOR] + [v.scale for v in model.internal])
-    return Problem(control, events, blk, floor, max_steps, model, seg)
+    return Problem(control, events, blk, floor, max_steps, model, seg, deadline)
 
 
 def unrouted(model: Model, y: np.ndarray) -> Stopped | None:
@@ -155,30 +158,38 @@ def flow_surface_margin(model: Model, prob: Problem, y: np.ndarray, D: np.ndarra
 
 
 def initial_vector(model: Model, start: Start) -> np.ndarray:
-    sig0 = np.asarray(start.sigma, float)
+    try:
+        sig0 = np.asarray(start.sigma, float)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"the start stress must be six finite numbers, got {start.sigma!r}") from None
     if sig0.shape != (6,) or not np.all(np.isfinite(sig0)):
         raise InputError("the start stress must be six finite numbers")
     if np.abs(sig0).max() > 1e7:
         raise InputError(f"the start stress reaches {np.abs(sig0).max():g} kPa: beyond any element test (1e7 kPa)")
     if not (math.isfinite(start.e0) and start.e0 > 0.0):
         raise InputError(f"the start void ratio must be positive, got {start.e0!r}")
-    model.check_start(sig0, start.e0)
-    q0 = np.asarray(model.initial_state(sig0, start.e0, **start.options), float)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # an overflow is reported below, in words
+        model.check_start(sig0, start.e0)
+        q0 = np.asarray(model.initial_state(sig0, start.e0, **start.options), float)
     if q0.shape != (model.nq,):
         raise AssertionError(f"{model.name}.initial_state returned shape {q0.shape}, layout says {model.nq}")
+    if not np.all(np.isfinite(q0)):
+        raise InputError(f"{model.name}: its state at the start is not finite (an overflow): a parameter is beyond "
+                         "the values the model can be computed with")
     return np.concatenate([np.zeros(6), [start.e0], q0])
 
 
-def check_arguments(integrator, tol, max_steps) -> None:
+def check_arguments(integrator, tol, max_steps, max_seconds=None) -> None:
     """Refuse a run's settings that are not what they must be (InputError, naming the argument)."""
     if not isinstance(integrator, str):
         raise InputError(f"integrator must be a name, got {integrator!r}")
     lo, hi = TOL_RANGE
-    if not (is_real(tol) and math.isfinite(tol) and lo <= tol <= hi):
+    if not (is_real(tol) and lo <= tol <= hi):  # no NaN, inf or integer beyond a float passes the range
         raise InputError(f"tol must be a number in [{lo:g}, {hi:g}], got {tol!r}")
-    if not (is_real(max_steps) and math.isfinite(max_steps) and max_steps == int(max_steps)
-            and 1 <= max_steps <= MAX_STEPS_CAP):
+    if not (is_real(max_steps) and 1 <= max_steps <= MAX_STEPS_CAP and max_steps == int(max_steps)):
         raise InputError(f"max_steps must be an integer in [1, {MAX_STEPS_CAP}], got {max_steps!r}")
+    if max_seconds is not None and not (is_real(max_seconds) and 0 < max_seconds < math.inf):
+        raise InputError(f"max_seconds must be a positive number of seconds, got {max_seconds!r}")
 
 
 def fixed_steps(integ, path: Path, tol: float, max_steps: int) -> list[int]:
@@ -197,13 +208,16 @@ def fixed_steps(integ, path: Path, tol: float, max_steps: int) -> list[int]:
 
 
 def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, tol: float = DEFAULT_TOL,
-             max_steps: int = DEFAULT_MAX_STEPS) -> Result:
+             max_steps: int = DEFAULT_MAX_STEPS, max_seconds: float | None = None) -> Result:
     """Drive ``model`` from ``start`` along ``path``. Never raises for a physical limit: see ``Result.stopped``.
 
-    ``tol`` in TOL_RANGE; ``max_steps`` (per segment, accepted and rejected steps) in [1, MAX_STEPS_CAP]. The run's
-    ``stats.seconds`` is the integration alone; loading the integrator's kernels (the first run in a process) is
-    ``stats.compile_seconds``."""
-    check_arguments(integrator, tol, max_steps)
+    ``tol`` in TOL_RANGE; ``max_steps`` (per segment, accepted and rejected steps) in [1, MAX_STEPS_CAP];
+    ``max_seconds``: a wall-time budget of the integration — past it the run stops with ``time_budget`` (a failure:
+    the rows so far and the last accepted state are kept), looked at between bounded kernel calls (some 10-100 ms
+    each, gshlab.engine.segment) and between segments. The run's ``stats.seconds`` is the integration alone;
+    loading the integrator's kernels (the first run in a process) is ``stats.compile_seconds``."""
+    check_arguments(integrator, tol, max_steps, max_seconds)
+    deadline = None if max_seconds is None else time.monotonic() + float(max_seconds)
     integ = get_integrator(integrator)
     tol, max_steps = float(tol), int(max_steps)
     steps_per_segment = None if integ.adaptive else fixed_steps(integ, path, tol, max_steps)
@@ -216,13 +230,16 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     t0 = 0.0
     controls = []
     for k, seg in enumerate(path.segments):
-        prob = build_problem(model, seg, y, max_steps)
+        prob = build_problem(model, seg, y, max_steps, deadline)
         controls.append(prob.control)
         if k == 0:
             stopped = unrouted(model, y)
             if stopped is not None:
                 break
             check_start_control(model, prob, y)
+        elif deadline is not None and time.monotonic() > deadline:
+            stopped = time_budget_stop(model, len(ts) - 1, seg.name or f"segment {k + 1}")
+            break
         out_t = seg.duration * np.arange(1, seg.points + 1) / seg.points
         steps = None if steps_per_segment is None else steps_per_segment[k]
         out = integrate(integ, prob, y, out_t, tol, T_total, steps, D, stats)
@@ -318,6 +335,8 @@ def classify_stop(model: Model, prob: Problem, out, y: np.ndarray, row: int, seg
             return Stopped("controllability_lost", row, f"{model.name}: the controlled stiffness became singular in "
                                                         f"{seg_name}: the path cannot be followed further", "limit")
     cause = out.status
+    if cause == STATUS_TIME_BUDGET:
+        return time_budget_stop(model, row, seg_name, before=False)
     if cause == STATUS_UNROUTED:
         return Stopped(STATUS_NAMES[cause], row, _unrouted_message(model), "failure")
     name = STATUS_NAMES.get(cause, "failure")
@@ -335,6 +354,13 @@ def classify_stop(model: Model, prob: Problem, out, y: np.ndarray, row: int, seg
         detail = (f"a fixed step failed ({why or 'error'}): the steps are too large for this problem; use more "
                   "steps (a smaller --tol) or an adaptive or implicit integrator")
     return Stopped(name, row, f"{model.name}: numerical failure in {seg_name}: {detail}", "failure")
+
+
+def time_budget_stop(model: Model, row: int, seg_name: str, before: bool = True) -> Stopped:
+    """The run's wall-time budget ran out (a failure: the data so far is kept, marked partial)."""
+    return Stopped("time_budget", row, f"{model.name}: the wall-time budget ran out {'before' if before else 'in'} "
+                                       f"{seg_name}: the run is incomplete (a larger max-seconds budget lets it go on)",
+                   "failure")
 
 
 def control_pivot(model: Model, prob: Problem, y: np.ndarray, D: np.ndarray) -> float:

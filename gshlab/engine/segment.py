@@ -7,6 +7,16 @@ The steps are the controller's alone: the output rows inside an accepted step ar
 extension (:func:`gshlab.engine.steppers.dense_at`); the segment's end is a real step (the next segment starts from
 an integrated state), and so is the state at an event. An adaptive step that passes through an isotropic stress
 ends there (gshlab.engine.events.isotropic_crossing). A run that fails keeps every state it accepted.
+
+**Bounded calls.** One call of :func:`rk_segment` starts at most ``budget`` right-hand-side evaluations (a few tens
+of milliseconds, :data:`EVALS_PER_CALL`) and then returns STATUS_PAUSED; called again with the same buffers it goes
+on exactly where it stopped, so the numbers do not depend on the budget. The caller owns everything the loop keeps
+— the loop's scalars, the state, its rate and the workspaces of the right-hand side and the steps, laid out in two
+flat buffers (:func:`buffer_sizes`, zeros before the first call; :func:`_views` makes the kernels' arrays of them).
+Between calls Python runs: a signal is acted on there (within one call's time, never inside compiled code) and a
+wall-time budget is checked. The kernel hands back a plain tuple, never a named one: numba boxes a named tuple by
+calling Python (to unpickle its class) without checking the result, so a signal handler that raised there crashed
+the process (issue #27: ``_PyObject_Call(NULL)``, exit 139).
 """
 from __future__ import annotations
 
@@ -18,10 +28,10 @@ import numpy as np
 from ..jit import kernel
 from .controller import after_failure, error_target, judge, starting_step, underflowed
 from .events import event_function, isotropic_crossing, locate_event
-from .rhs import EVALS, CONTROL_ITERATIONS, CONTROL_RESIDUAL, Norm, error_norm, make_work, rhs
-from .status import STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_OK, STATUS_STOP, STATUS_UNDERFLOW
-from .steppers import (FIXED_NEWTON_TOL, IMP_JACS, IMP_LUS, IMP_NTOL, NEWTON_FRACTION, UNCONTROLLED_FLOOR,
-                       after_accept, dense_at, new_step_work, prepare_dense, step)
+from .rhs import EVALS, CONTROL_ITERATIONS, CONTROL_RESIDUAL, Norm, Work, error_norm, rhs
+from .status import STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_OK, STATUS_PAUSED, STATUS_STOP, STATUS_UNDERFLOW
+from .steppers import (DENSE_ROWS, FIXED_NEWTON_TOL, IMP_ETA, IMP_JACS, IMP_LUS, IMP_NTOL, IMP_SIZE, NEWTON_FRACTION,
+                       UNCONTROLLED_FLOOR, StepWork, after_accept, dense_at, prepare_dense, step)
 
 #: an output time less than this fraction of the output spacing before an event is the event's row (a stop placed on
 #: an output time is located there to the accuracy of the solution, not exactly: no near-duplicate row)
@@ -34,13 +44,79 @@ LoopOutcome = namedtuple("LoopOutcome", ["status", "event", "n_out", "steps", "r
                                          "rhs_evals", "control_iterations", "control_residual", "jacobians",
                                          "factorizations"])
 
+#: right-hand-side evaluations one call of :func:`rk_segment` may start before it returns STATUS_PAUSED (0.65 µs
+#: to a few µs each: a call returns to Python within some 10-100 ms)
+EVALS_PER_CALL = 50_000
+
+#: the loop's scalars, first in the float buffer: whether the segment has started, t, the next step h, the output
+#: row, accepted and rejected steps, the summed error estimates, the last failed status, whether the last
+#: proposal was rejected, and the floor of the strain block of the error norm (from the segment's initial rate);
+#: the state y follows them (``Y_AT``), then f(y) and the workspaces
+L_STARTED, L_T, L_H, L_IOUT, L_STEPS, L_REJECTED, L_ERR, L_FAIL, L_JUST_REJECTED, L_STRAIN_FLOOR = range(10)
+LOOP_SIZE = 10
+Y_AT = LOOP_SIZE
+#: the 6-vectors of the right-hand side's Work after its three 6 × 6 matrices (lam ... sigma_rate_size)
+_WORK_VECTORS = 9
+
+
+def buffer_sizes(s, ny, nq, implicit):
+    """(floats, integers) of the buffers of a segment with an s-stage tableau on a state of size ny (nq model
+    variables): the loop's scalars, y, f(y), the StepWork and the right-hand side's Work (gshlab.engine.steppers,
+    gshlab.engine.rhs: the same arrays as their allocators make, :func:`_views`)."""
+    nimp = ny if implicit else 1
+    floats = LOOP_SIZE + 2 * ny
+    floats += s * ny + 3 * ny + 3 * nimp * nimp + 8 * ny + IMP_SIZE + DENSE_ROWS * ny
+    floats += 3 * 36 + _WORK_VECTORS * 6 + 2 * nq + 3
+    return floats, nimp + 6
+
+
+@kernel
+def _views(fbuf, ibuf, s, ny, nq, implicit):
+    """(loop, y, fy, StepWork, Work) as views of the buffers, in the layout of :func:`buffer_sizes`."""
+    nimp = ny if implicit else 1
+    loop = fbuf[0:LOOP_SIZE]
+    y = fbuf[Y_AT:Y_AT + ny]
+    o = Y_AT + ny
+    fy = fbuf[o:o + ny]
+    o += ny
+    K = fbuf[o:o + s * ny].reshape((s, ny))
+    o += s * ny
+    y1 = fbuf[o:o + ny]
+    err = fbuf[o + ny:o + 2 * ny]
+    stage = fbuf[o + 2 * ny:o + 3 * ny]
+    o += 3 * ny
+    n2 = nimp * nimp
+    jac = fbuf[o:o + n2].reshape((nimp, nimp))
+    M = fbuf[o + n2:o + 2 * n2].reshape((nimp, nimp))
+    M_lu = fbuf[o + 2 * n2:o + 3 * n2].reshape((nimp, nimp))
+    o += 3 * n2
+    scratch = fbuf[o:o + 8 * ny].reshape((8, ny))
+    o += 8 * ny
+    imp = fbuf[o:o + IMP_SIZE]
+    o += IMP_SIZE
+    dense = fbuf[o:o + DENSE_ROWS * ny].reshape((DENSE_ROWS, ny))
+    o += DENSE_ROWS * ny
+    sw = StepWork(K, y1, err, stage, jac, M, M_lu, ibuf[0:nimp], scratch, imp, dense)
+    H = fbuf[o:o + 36].reshape((6, 6))
+    J = fbuf[o + 36:o + 72].reshape((6, 6))
+    LU = fbuf[o + 72:o + 108].reshape((6, 6))
+    o += 108
+    v = o  # the 6-vectors
+    o += _WORK_VECTORS * 6
+    work = Work(H, J, LU, ibuf[nimp:nimp + 6], fbuf[v:v + 6], fbuf[v + 6:v + 12], fbuf[v + 12:v + 18],
+                fbuf[v + 18:v + 24], fbuf[v + 24:v + 30], fbuf[v + 30:v + 36], fbuf[v + 36:v + 42],
+                fbuf[v + 42:v + 48], fbuf[v + 48:v + 54], fbuf[o:o + nq], fbuf[o + nq:o + nq + 3],
+                fbuf[o + nq + 3:o + 2 * nq + 3])
+    return loop, y, fy, sw, work
+
 
 @kernel
 def _outcome(status, event, n_out, steps, rejected, error_sum, last_fail, work, sw):
+    """The fields of a :data:`LoopOutcome`, as a plain tuple (module docstring: why not the named one)."""
     c = work.counters
     imp = sw.implicit
-    return LoopOutcome(status, event, n_out, steps, rejected, error_sum, last_fail, int(c[EVALS]),
-                       int(c[CONTROL_ITERATIONS]), c[CONTROL_RESIDUAL], int(imp[IMP_JACS]), int(imp[IMP_LUS]))
+    return (status, event, n_out, steps, rejected, error_sum, last_fail, int(c[EVALS]),
+            int(c[CONTROL_ITERATIONS]), c[CONTROL_RESIDUAL], int(imp[IMP_JACS]), int(imp[IMP_LUS]))
 
 
 @kernel
@@ -60,14 +136,20 @@ def _event_status(ev, index):
 
 
 @kernel
-def _norm(blk, floor_in, f0, T_seg):
-    """The segment's :data:`Norm`. The strain starts from zero: its floor is the increment the initial rate f0 would
-    produce over the segment, so that its error is not measured against a vanishing size."""
-    floor = floor_in.copy()
+def _strain_floor(floor_in, f0, T_seg):
+    """The floor of the strain block: the strain starts from zero, so its error is measured against the increment
+    the initial rate f0 would produce over the segment, not against a vanishing size."""
     dnorm = 0.0
     for k in range(6):
         dnorm += f0[k] * f0[k]
-    floor[0] = max(floor[0], math.sqrt(dnorm) * T_seg)
+    return max(floor_in[0], math.sqrt(dnorm) * T_seg)
+
+
+@kernel
+def _norm(blk, floor_in, strain_floor):
+    """The segment's :data:`Norm` (the strain block's floor from :func:`_strain_floor`)."""
+    floor = floor_in.copy()
+    floor[0] = strain_floor
     # Newton's convergence test measures every block, also those outside the error control (floor inf)
     nfloor = floor.copy()
     for bi in range(nfloor.size):
@@ -88,47 +170,75 @@ def _fill(Y, Tout, iout, last, out_t, t0, h, t_end, tab, sw):
 
 
 @kernel
-def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout):
-    """Integrate one segment of the control ``cp`` with the tableau ``tab`` under the controller ``ctl``.
+def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, budget):
+    """Integrate one segment of the control ``cp`` with the tableau ``tab`` under the controller ``ctl``, for at
+    most ``budget`` right-hand-side evaluations per call (then STATUS_PAUSED: call again to go on).
 
-    ``ev``: the EventSpec; ``blk``, ``floor``: block starts and floors of the error norm; ``D``: warm start of the
-    strain rate (updated to the last one); ``out_t``: output times from the segment start (the last is its end).
-    Y[k], Tout[k] receive the output states and times. Returns a :data:`LoopOutcome`."""
+    ``ev``: the EventSpec; ``blk``, ``floor``: block starts and floors of the error norm; ``y0``: the segment's start;
+    ``D``: warm start of the strain rate (updated to the last one); ``out_t``: output times from the segment start
+    (the last is its end). Y[k], Tout[k] receive the output states and times. ``fbuf``, ``ibuf``: the buffers of
+    :func:`buffer_sizes`, zeros on the first call, carrying the segment from one call to the next. Returns the fields
+    of a :data:`LoopOutcome` (the counters over the whole segment)."""
     ny = y0.size
     s = tab.b.size
-    y = y0.copy()
-    fy = np.empty(ny)
+    loop, y, fy, sw, work = _views(fbuf, ibuf, s, ny, ny - 7, tab.implicit)
     y_event = np.empty(ny)
-    work = make_work(ny - 7)
-    sw = new_step_work(s, ny, tab.implicit)
     nout = out_t.size
     T_seg = ctl.segment_duration
     adaptive = ctl.adaptive
-    steps = 0
-    rejected = 0
-    err_sum = 0.0
-    last_fail = 0
-    # the start itself may already meet a stop condition or sit at a limit
-    g0, i0 = event_function(cp, ev, y)
-    if g0 >= 0.0:
-        _emit(Y, Tout, 0, y, 0.0)
-        return _outcome(_event_status(ev, i0), i0, 1, 0, 0, 0.0, 0, work, sw)
-    st = rhs(cp, y, D, fy, work)
-    if st != STATUS_OK:
-        _emit(Y, Tout, 0, y, 0.0)
-        return _outcome(st, -1, 1, 0, 0, 0.0, st, work, sw)
-    norm = _norm(blk, floor, fy, T_seg)
-    t = 0.0
-    iout = 0
-    if adaptive:
-        h = starting_step(cp, ctl, y, fy, D, work, norm, sw.stage, sw.y1, sw.err[0:6])
-    else:
-        h = T_seg / ctl.fixed_steps
-    just_rejected = False
+    if loop[L_STARTED] == 0.0:
+        for k in range(ny):
+            y[k] = y0[k]
+        sw.implicit[IMP_ETA] = 1.0  # Newton's convergence-rate memory starts at 1 (gshlab.engine.steppers)
+        # the start itself may already meet a stop condition or sit at a limit
+        g0, i0 = event_function(cp, ev, y)
+        if g0 >= 0.0:
+            _emit(Y, Tout, 0, y, 0.0)
+            return _outcome(_event_status(ev, i0), i0, 1, 0, 0, 0.0, 0, work, sw)
+        st = rhs(cp, y, D, fy, work)
+        if st != STATUS_OK:
+            _emit(Y, Tout, 0, y, 0.0)
+            return _outcome(st, -1, 1, 0, 0, 0.0, st, work, sw)
+        strain_floor = _strain_floor(floor, fy, T_seg)
+        norm = _norm(blk, floor, strain_floor)
+        t = 0.0
+        iout = 0
+        steps = 0
+        rejected = 0
+        err_sum = 0.0
+        last_fail = 0
+        if adaptive:
+            h = starting_step(cp, ctl, y, fy, D, work, norm, sw.stage, sw.y1, sw.err[0:6])
+        else:
+            h = T_seg / ctl.fixed_steps
+        just_rejected = False
+        loop[L_STARTED] = 1.0
+        loop[L_STRAIN_FLOOR] = strain_floor
+    else:  # resumed where the last call paused
+        norm = _norm(blk, floor, loop[L_STRAIN_FLOOR])
+        t = loop[L_T]
+        h = loop[L_H]
+        iout = int(loop[L_IOUT])
+        steps = int(loop[L_STEPS])
+        rejected = int(loop[L_REJECTED])
+        err_sum = loop[L_ERR]
+        last_fail = int(loop[L_FAIL])
+        just_rejected = loop[L_JUST_REJECTED] != 0.0
+    evals_limit = work.counters[EVALS] + budget
     while True:
         if steps + rejected >= ctl.max_steps:
             return _outcome(STATUS_MAX_STEPS, -1, _emit(Y, Tout, iout, y, t), steps, rejected, err_sum, last_fail,
                             work, sw)
+        if work.counters[EVALS] >= evals_limit:
+            loop[L_T] = t
+            loop[L_H] = h
+            loop[L_IOUT] = iout
+            loop[L_STEPS] = steps
+            loop[L_REJECTED] = rejected
+            loop[L_ERR] = err_sum
+            loop[L_FAIL] = last_fail
+            loop[L_JUST_REJECTED] = 1.0 if just_rejected else 0.0
+            return _outcome(STATUS_PAUSED, -1, iout, steps, rejected, err_sum, last_fail, work, sw)
         # the last step lands on the segment's end exactly; fixed steps are T_seg/n each
         if adaptive:
             landing = h >= T_seg - t or t + h >= T_seg

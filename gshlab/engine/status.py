@@ -15,10 +15,12 @@ STATUS_MAX_STEPS = 6
 STATUS_NONFINITE = 7
 STATUS_NO_CONVERGENCE = 8  # the control residual could not be reduced to round-off
 STATUS_UNROUTED = 9  # the model id has no kernels in gshlab.models.dispatch (an internal error, not bad input)
+STATUS_PAUSED = 10  # a segment kernel used its budget of evaluations for one call: call it again (never reported)
+STATUS_TIME_BUDGET = 11  # the run's wall-time budget (max_seconds) ran out (set in Python, between kernel calls)
 
 STATUS_NAMES = {
     STATUS_OK: "ok", STATUS_STOP: "stop", STATUS_LIMIT: "limit", STATUS_SINGULAR: "control_singular",
     STATUS_NO_SOLUTION: "no_admissible_rate", STATUS_UNDERFLOW: "step_underflow", STATUS_MAX_STEPS: "max_steps",
     STATUS_NONFINITE: "nonfinite", STATUS_NO_CONVERGENCE: "control_no_convergence",
-    STATUS_UNROUTED: "unrouted_model",
+    STATUS_UNROUTED: "unrouted_model", STATUS_TIME_BUDGET: "time_budget",
 }

@@ -29,9 +29,12 @@ finite-difference Jacobian of the engine's right-hand side. Other integrators (t
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from ..status import STATUS_PAUSED, STATUS_TIME_BUDGET
 
 
 @dataclass
@@ -121,6 +124,7 @@ class RungeKutta(Integrator):
         assert dense is None or self.fsal, "dense-output coefficients extend the Hermite interpolant (FSAL only)"
         self.dense_order = dense_order if dense is not None else (3 if self.fsal else 2)
         self._tableau = None
+        self._sizes: dict = {}  # the segment buffers' sizes by (stages, state size, implicit)
 
     def check_tableau(self) -> None:
         raise NotImplementedError
@@ -137,13 +141,20 @@ class RungeKutta(Integrator):
 
     def _kernel_args(self, problem, y0, out_t, tol, total_duration, steps, D, Y, T) -> tuple:
         """The arguments of gshlab.engine.segment.rk_segment; D (the strain-rate warm start), Y and T (output rows
-        and times) are the caller's."""
+        and times) are the caller's. The buffers that carry the segment from one call to the next are made here."""
         from ..controller import make_controller
+        from ..segment import EVALS_PER_CALL, buffer_sizes
 
         out_t = np.ascontiguousarray(out_t, float)
+        y0 = np.ascontiguousarray(y0, float)
         ctl = make_controller(self, tol, total_duration, out_t[-1], 0 if self.adaptive else steps, problem.max_steps)
-        return (problem.control, problem.events, self.tableau, ctl, problem.blk, problem.floor,
-                np.ascontiguousarray(y0, float), D, out_t, Y, T)
+        tab = self.tableau
+        key = (tab.b.size, y0.size, tab.implicit)
+        sizes = self._sizes.get(key)
+        if sizes is None:
+            sizes = self._sizes[key] = buffer_sizes(*key[:2], y0.size - 7, key[2])
+        return (problem.control, problem.events, tab, ctl, problem.blk, problem.floor, y0, D, out_t, Y, T,
+                np.zeros(sizes[0]), np.zeros(sizes[1], dtype=np.int64), EVALS_PER_CALL)
 
     @staticmethod
     def _buffers(out_t, y0, D0):
@@ -161,16 +172,38 @@ class RungeKutta(Integrator):
             compile_for(rk_segment, self._kernel_args(problem, y0, out_t, tol, total_duration, steps, D, Y, T))
 
     def integrate_segment(self, problem, y0, out_t, tol, total_duration, steps, D0):
-        from ..segment import rk_segment
+        """The segment in bounded kernel calls (gshlab.engine.segment: a signal is acted on between them); past the
+        problem's deadline, the rows so far and the last accepted state, with STATUS_TIME_BUDGET."""
+        from ..segment import L_T, Y_AT, LoopOutcome, rk_segment
 
         D, Y, T = self._buffers(out_t, y0, D0)
-        out = rk_segment(*self._kernel_args(problem, y0, out_t, tol, total_duration, steps, D, Y, T))
-        return SegmentOutcome(t=T[:out.n_out].copy(), y=Y[:out.n_out].copy(), status=int(out.status),
+        args = self._kernel_args(problem, y0, out_t, tol, total_duration, steps, D, Y, T)
+        while True:
+            out = LoopOutcome(*rk_segment(*args))
+            if out.status != STATUS_PAUSED:
+                n_out, status = out.n_out, out.status
+                break
+            if problem.deadline is not None and time.monotonic() > problem.deadline:
+                fbuf = args[11]  # the loop's scalars, then the state (gshlab.engine.segment)
+                n_out = _emit_last(Y, T, out.n_out, fbuf[Y_AT:Y_AT + len(y0)], fbuf[L_T])
+                status = STATUS_TIME_BUDGET
+                break
+        return SegmentOutcome(t=T[:n_out].copy(), y=Y[:n_out].copy(), status=int(status),
                               event=int(out.event), steps=int(out.steps), rejected=int(out.rejected),
                               rhs_evals=int(out.rhs_evals), error_estimate=float(out.error_sum),
                               control_iterations=int(out.control_iterations),
                               control_residual=float(out.control_residual), D=D, last_fail=int(out.last_fail),
                               jacobians=int(out.jacobians), factorizations=int(out.factorizations))
+
+
+def _emit_last(Y, T, n_out: int, y, t: float) -> int:
+    """After the rows ``n_out`` of a paused segment, the last accepted state (y at t) as one more row (unless the
+    last row is already at t): the row count. What the kernel's own stops keep (gshlab.engine.segment._emit)."""
+    if n_out > 0 and T[n_out - 1] >= t:
+        return n_out
+    Y[n_out] = y
+    T[n_out] = t
+    return n_out + 1
 
 
 class ExplicitRK(RungeKutta):
