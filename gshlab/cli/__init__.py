@@ -3,18 +3,23 @@
 Exit codes (SPEC): 0 done (also when a run stops at a physical limit it detected: the data up to there is written,
 stderr names the limit); 1 numerical failure (partial data saved as ``NAME.partial.EXT``, the requested files left
 untouched); 2 bad input (one ``Error:`` line); 130 interrupted (Ctrl-C); 143 stopped by SIGTERM (128 + the signal
-number, also for SIGHUP: temporary files removed, sweep workers shut down); 141 when stdout's reader went away
-(``| head``). No traceback unless ``--debug``.
+number, also 129 for SIGHUP: temporary files removed, sweep workers shut down), in every phase of the process
+(:mod:`gshlab.cli.signals`); 141 when stdout's reader went away (``| head``). No traceback unless ``--debug``.
 
 Only click and the (standard-library) declarations are imported at start-up; numpy, numba, pandas and matplotlib
 load inside the commands that need them.
 """
 from __future__ import annotations
 
-import contextlib
-import sys
+from . import signals
 
-import click
+if signals.is_the_program():  # first of all: a signal while the command line loads ends it cleanly
+    signals.install()
+
+import contextlib  # noqa: E402 - after the signal handlers
+import sys  # noqa: E402
+
+import click  # noqa: E402
 
 from .. import __version__
 from .options import CONTEXT
@@ -76,48 +81,9 @@ _register()
 
 
 # ------------------------------------------------------------------------------------------------ entry point
-#: stop signals and their exit codes (128 + the signal number, as a shell reports a process killed by it)
-STOP_SIGNALS = ("SIGTERM", "SIGHUP")
-EXIT_INTERRUPTED = 130  # Ctrl-C, SIGINT
+Stopped = signals.Stopped
+EXIT_INTERRUPTED = signals.EXIT_INTERRUPTED  # Ctrl-C, SIGINT
 EXIT_BROKEN_PIPE = 141  # stdout's reader went away (``| head``): what SIGPIPE would give
-
-
-class Stopped(BaseException):
-    """A stop signal (SIGTERM, SIGHUP) as an exception, so that every ``finally`` runs on the way out: temporary files
-    are removed, worker processes shut down. A BaseException: no ``except Exception`` takes it for a failure."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _stop(signum, frame):
-    import signal
-
-    for name in STOP_SIGNALS:  # one stop is enough: later signals do not interrupt the cleanup
-        signal.signal(getattr(signal, name), signal.SIG_IGN)
-    raise Stopped(signum)
-
-
-@contextlib.contextmanager
-def _stop_signals():
-    """SIGTERM and SIGHUP raise :class:`Stopped` inside the block (main thread only; the old handlers come back)."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = {}
-    for name in STOP_SIGNALS:
-        if hasattr(signal, name):
-            sig = getattr(signal, name)
-            old[sig] = signal.signal(sig, _stop)
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
 
 
 def _quiet_stdout() -> None:
@@ -141,7 +107,7 @@ def main(argv=None) -> None:
     debug = "--debug" in args
     try:
         # click's own main would turn a broken pipe into exit 1: the command runs here, every error reaches us
-        with _stop_signals(), cli.make_context("gshlab", args) as ctx:
+        with signals.command(), cli.make_context("gshlab", args) as ctx:
             rv = cli.invoke(ctx)
         code = rv if isinstance(rv, int) else 0
     except Exit as e:
@@ -157,10 +123,10 @@ def main(argv=None) -> None:
             click.echo("Error: " + " ".join(e.format_message().split()), err=True)
         code = 2 if e.exit_code in (1, 2) else e.exit_code
     except (Abort, KeyboardInterrupt, EOFError):  # Abort: an aborted prompt
-        click.echo("Error: interrupted", err=True)
+        click.echo(signals.message(signals.signal.SIGINT), err=True)
         code = EXIT_INTERRUPTED
     except Stopped as e:
-        click.echo(f"Error: stopped by signal {e.signum}", err=True)
+        click.echo(signals.message(e.signum), err=True)
         code = 128 + e.signum
     except BrokenPipeError:
         _quiet_stdout()
@@ -181,4 +147,7 @@ def main(argv=None) -> None:
         click.echo(f"Error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); "
                    "rerun with --debug for the traceback", err=True)
         code = 1
+    for stream in (sys.stdout, sys.stderr):  # what the command printed is out before a signal may end the process
+        with contextlib.suppress(Exception):
+            stream.flush()
     sys.exit(code)
