@@ -75,20 +75,20 @@ def given_options(test, kw: dict) -> dict:
 def parse_params(param, params_file) -> dict:
     """``--params FILE.toml`` then each ``--param KEY=VALUE`` (``MODEL.KEY`` targets one model) -> one table."""
     from ..errors import InputError
+    from ..inputs import number, text_number
     from ..tests_lab.runfile import read_toml
 
     out: dict = {}
-    if params_file:
-        out.update(read_toml(params_file))
+    if params_file is not None:
+        if not params_file.strip():
+            raise InputError("--params needs a file name, got an empty one")
+        out.update(read_toml(params_file, "parameter file"))
     for item in param:
         if "=" not in item:
             raise InputError(f"--param expects KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         k = k.strip()
-        try:
-            out[k] = float(v)
-        except ValueError:
-            raise InputError(f"--param {k}: value {v!r} is not a number") from None
+        out[k] = number(text_number(v, f"--param {k}"), f"--param {k}")
     return out
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..inputs import number, shown, text_number
 
 R2 = 1.0 / math.sqrt(2.0)
 NX = 13  # state functional layout: sigma (6, Mandel), eps (6, Mandel), e
@@ -115,28 +116,13 @@ def is_real(v) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
-def _real(v, what: str) -> float:
-    if not is_real(v):
-        raise InputError(f"{what}: expected a number, got {v!r}")
-    return float(v)
-
-
 def _count(v, what: str) -> int:
-    if not (is_real(v) and math.isfinite(v) and v == int(v) and v >= 1):
-        raise InputError(f"{what} must be a positive integer, got {v!r}")
-    return int(v)
+    return number(v, what, low=1, integer=True)
 
 
 def _finite(v, what: str) -> float:
-    if isinstance(v, bool) or type(v).__name__ == "bool_":  # a boolean is never a number (true is not 1)
-        raise InputError(f"{what}: expected a number, got {v!r}")
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: expected a number, got {v!r}") from None
-    if not math.isfinite(x):
-        raise InputError(f"{what}: expected a finite number, got {v!r}")
-    return x
+    """A finite number: never a boolean (true is not 1), text ("0.1") or bytes (the one validator)."""
+    return number(v, what)
 
 
 _STOP_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(>=|<=|>|<)\s*([-+0-9.eE]+)\s*$")
@@ -158,7 +144,8 @@ class Stop:
         if not m:
             raise InputError(f"stop condition {text!r}: expected e.g. \"q >= 300\" or \"p <= 5\"")
         name, op, val = m.groups()
-        stop = Stop(name, ">=" if op.startswith(">") else "<=", _finite(val, f"stop {text!r}"))
+        where = f"stop {text!r}"
+        stop = Stop(name, ">=" if op.startswith(">") else "<=", _finite(text_number(val, where), where))
         stop.kernel_spec()  # validates the name
         return stop
 
@@ -195,10 +182,12 @@ class Segment:
     def __post_init__(self):
         where = self.label
         lo, hi = DURATION_RANGE
-        d = _real(self.duration, f"{where}: duration")
-        if not (math.isfinite(d) and lo <= d <= hi):
-            raise InputError(f"{where}: duration {self.duration!r} s is outside [{lo:g}, {hi:g}] s")
-        self.duration = d
+        d = self.duration
+        if not is_real(d):
+            raise InputError(f"{where}: duration: expected a number, got {d!r}")
+        if not lo <= d <= hi:  # NaN, inf and an integer beyond a float fail the range too
+            raise InputError(f"{where}: duration {shown(d)} s is outside [{lo:g}, {hi:g}] s")
+        self.duration = float(d)
         self.points = _count(self.points, f"{where}: points")
         self.steps = None if self.steps is None else _count(self.steps, f"{where}: steps")
         lo, hi = RATE_RANGE
@@ -207,7 +196,7 @@ class Segment:
                 raise InputError(f"{where}: control {c.name} = {{rate = {c.value:g}}} is outside the admissible "
                                  f"rates ±[{lo:g}, {hi:g}] per second (or 0)")
         spin = tuple(self.spin) if isinstance(self.spin, (list, tuple)) else ()
-        if len(spin) != 3 or not all(is_real(w) and math.isfinite(w) and abs(w) <= hi for w in spin):
+        if len(spin) != 3 or not all(is_real(w) and abs(w) <= hi and math.isfinite(w) for w in spin):
             raise InputError(f"{where}: spin must be three finite numbers [w23, w13, w12] of at most {hi:g} per "
                              f"second, got {self.spin!r}")
         self.spin = tuple(float(w) for w in spin)
@@ -292,11 +281,13 @@ class Start:
 
     @staticmethod
     def isotropic(p0: float, e0: float, **options) -> "Start":
-        return Start(np.array([p0, p0, p0, 0.0, 0.0, 0.0]), float(e0), options)
+        p0 = number(p0, "p0")
+        return Start(np.array([p0, p0, p0, 0.0, 0.0, 0.0]), number(e0, "e0"), options)
 
     @staticmethod
     def axisymmetric(sig_a: float, sig_r: float, e0: float, **options) -> "Start":
-        return Start(np.array([sig_a, sig_r, sig_r, 0.0, 0.0, 0.0]), float(e0), options)
+        sig_a, sig_r = number(sig_a, "sig_a"), number(sig_r, "sig_r")
+        return Start(np.array([sig_a, sig_r, sig_r, 0.0, 0.0, 0.0]), number(e0, "e0"), options)
 
 
 @dataclass

@@ -50,6 +50,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import InputError
+from ..inputs import number, text_number
 from ..tests_lab.options import Option, spelled
 from .measured import MeasuredTest, resolve
 
@@ -571,10 +572,7 @@ def parse_bounds(items, source: str = "cli") -> dict:
         for k, v in items.items():
             if not (isinstance(v, (list, tuple)) and len(v) == 2):
                 raise InputError(f"{where}.{k} must be two numbers [low, high], got {v!r}")
-            for x in v:
-                if x is not None and (isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)):
-                    raise InputError(f"{where}.{k} must be two numbers [low, high], got {v!r}")
-            out[k] = (None if v[0] is None else float(v[0]), None if v[1] is None else float(v[1]))
+            out[k] = tuple(None if x is None else number(x, f"{where}.{k}") for x in v)
         return out
     out = {}
     for it in items:
@@ -582,10 +580,8 @@ def parse_bounds(items, source: str = "cli") -> dict:
             raise InputError(f"--bounds expects NAME=LOW:HIGH (either side may be empty), got {it!r}")
         k, rng = it.split("=", 1)
         a, b = rng.split(":", 1)
-        try:
-            out[k.strip()] = (float(a) if a.strip() else None, float(b) if b.strip() else None)
-        except ValueError:
-            raise InputError(f"--bounds {k.strip()}: LOW and HIGH must be numbers, got {rng!r}") from None
+        where = f"--bounds {k.strip()}"
+        out[k.strip()] = tuple(number(text_number(x, where), where) if x.strip() else None for x in (a, b))
     return out
 
 

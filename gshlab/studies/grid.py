@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import InputError
+from ..inputs import number, text_number
 from ..tests_lab.options import Option
 
 MAX_POINTS = 1_000_000
@@ -110,10 +111,7 @@ class KeyResolver:
             if typed:
                 v = Option(target, "float").check(raw, "api")
             else:
-                try:
-                    v = float(raw)
-                except ValueError:
-                    raise InputError(f"{flag} {target}: value {raw!r} is not a number") from None
+                v = number(text_number(raw, f"{flag} {target}"), f"{flag} {target}")
             for model, par in self.takers(target):
                 par.check(v, model)
             return v

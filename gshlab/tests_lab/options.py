@@ -17,21 +17,18 @@ Only the standard library is imported here: the CLI builds its commands from the
 """
 from __future__ import annotations
 
-import math
 import numbers
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 from ..errors import InputError
+from ..inputs import flag, number, range_text, text_number
+
 
 def spelled(name: str, source: str) -> str:
     """``axial_strain`` as the user wrote it: ``--axial-strain`` on the command line (source ``cli``),
     ``axial_strain`` in Python keywords (``api``) and TOML files (``toml``)."""
     return "--" + name.replace("_", "-") if source == "cli" else name
-
-
-def _fmt(x: float) -> str:
-    return "inf" if x == math.inf else f"{x:g}"
 
 
 @dataclass(frozen=True)
@@ -90,11 +87,7 @@ class Option:
         return "; ".join(p for p in parts if p)
 
     def range_text(self) -> str:
-        if self.low is None and self.high is None:
-            return ""
-        lo = "-inf" if self.low is None else _fmt(self.low)
-        hi = "inf" if self.high is None else _fmt(self.high)
-        return f"{'(' if self.low_open else '['}{lo}, {hi}{')' if self.high_open else ']'}"
+        return range_text(self.low, self.high, self.low_open, self.high_open)
 
     # ----------------------------------------------------------------------------------------------- values
     def check(self, value, source: str = "api"):
@@ -106,22 +99,24 @@ class Option:
             raise InputError(f"{where} needs a value (default {self.default!r}); None is not one")
         t = self.type
         if t == "float":
-            return self._in_range(_number(value, where), where)
+            return self.number(value, where)
         if t == "int":
-            return self._in_range(_integer(value, where), where)
+            return self.number(value, where, integer=True)
         if t == "bool":
-            if not isinstance(value, bool) and type(value).__name__ != "bool_":
-                raise InputError(f"{where} must be true or false, got {value!r}")
-            return bool(value)
+            return flag(value, where)
         if t in ("str", "path"):
             if not isinstance(value, str) or not value.strip():
                 raise InputError(f"{where} must be a {'file name' if t == 'path' else 'text'}, got {value!r}")
             if self.known is not None:
-                # a name, or (per model) MODEL=NAME,MODEL=NAME: each name must be known
-                items = [x.split("=", 1)[-1].strip() for x in value.split(",")] if "=" in value else [value.strip()]
-                for name in items:
+                # a name, or (per model) MODEL=NAME,MODEL=NAME: each name must be known, each model named once
+                pairs = [x.split("=", 1) for x in value.split(",")] if "=" in value else [["", value]]
+                for name in (p[-1].strip() for p in pairs):
                     if name not in self.known():
                         raise InputError(f"{where}: unknown {self.name} {name!r} (known: {', '.join(self.known())})")
+                owners = [p[0].strip() for p in pairs if len(p) == 2]
+                twice = sorted({m for m in owners if owners.count(m) > 1})
+                if twice:
+                    raise InputError(f"{where} {value!r} gives model {twice[0]} two {self.name}s: give it one")
             return value.strip()
         if t == "choice":
             if not isinstance(value, str) or value not in self.choices:
@@ -131,12 +126,12 @@ class Option:
             items = _items(value, where, "two numbers A,R")
             if len(items) != 2:
                 raise InputError(f"{where} takes two numbers A,R (axial, radial), got {value!r}")
-            return tuple(self._in_range(_number(x, where), where) for x in items)
+            return tuple(self.number(x, where) for x in items)
         if t == "floats":
             items = _items(value, where, "numbers")
             if not items:
                 raise InputError(f"{where} needs at least one number")
-            return tuple(self._in_range(_number(x, where), where) for x in items)
+            return tuple(self.number(x, where) for x in items)
         if t == "models":
             items = [value] if isinstance(value, str) else value
             if not isinstance(items, (list, tuple)) or not all(isinstance(x, str) for x in items):
@@ -144,13 +139,22 @@ class Option:
             names = tuple(n.strip() for x in items for n in x.split(",") if n.strip())
             if not names:
                 raise InputError(f"{where}: no model given")
+            for n in names:
+                if any(not part.strip() for part in n.split("+")):
+                    raise InputError(f"{where} {n!r}: a model, then +EFFECT terms (vw+igs); a '+' names no effect")
             return names
         if t == "effects":
             items = [value] if isinstance(value, str) else value
             if not isinstance(items, (list, tuple)) or not all(isinstance(x, str) for x in items):
                 raise InputError(f"{where} must be auto, all, or a list of effect names, got {value!r}")
             names = tuple(n.strip() for x in items for n in x.split(",") if n.strip())
-            return names or ("auto",)
+            if not names:
+                raise InputError(f"{where} {value!r} names no effect: give auto (the scene's choice), all, or "
+                                 "effect names")
+            if "auto" in names and "all" in names:
+                raise InputError(f"{where} {value!r}: auto (the scene's choice) and all (every effect) exclude each "
+                                 "other: give one")
+            return names
         if t == "params":
             return _params(value, where)
         if t == "table":
@@ -167,9 +171,9 @@ class Option:
         s = text.strip()
         t = self.type
         if t == "float":
-            return self.check(_text_number(s, where), source)
+            return self.check(text_number(s, where), source)
         if t == "int":
-            return self.check(_text_number(s, where, integer=True), source)
+            return self.check(text_number(s, where, integer=True), source)
         if t == "bool":
             low = s.lower()
             if low in ("true", "yes", "on", "1"):
@@ -179,47 +183,16 @@ class Option:
             raise InputError(f"{where} must be true or false, got {text!r}")
         if t in ("pair", "floats"):
             sep = "/" if "/" in s and "," not in s else ","
-            return self.check(tuple(_text_number(x, where) for x in s.split(sep) if x.strip()) if s else (), source)
+            return self.check(tuple(text_number(x, where) for x in s.split(sep) if x.strip()) if s else (), source)
         return self.check(s, source)
 
-    def _in_range(self, v, where: str):
-        if isinstance(v, float) and not math.isfinite(v):
-            raise InputError(f"{where} must be a finite number, got {v!r}")
-        lo, hi = self.low, self.high
-        bad = (lo is not None and (v <= lo if self.low_open else v < lo)) or \
-              (hi is not None and (v >= hi if self.high_open else v > hi))
-        if bad:
-            unit = f" {self.unit}" if self.unit and self.unit != "-" else ""
-            shown = f"{v:g}" if abs(v) < 1e300 else f"{str(v)[:8]}… ({len(str(v))} digits)"
-            raise InputError(f"{where} = {shown}{unit} is outside its range {self.range_text()}")
-        return v
-
-
-def _number(v, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, numbers.Real):
-        raise InputError(f"{where} must be a number, got {v!r}")
-    return float(v)
-
-
-def _integer(v, where: str) -> int:
-    """A whole number, exactly (an int stays an int: seeds beyond 2**53 keep every digit; 3.0 is 3)."""
-    if isinstance(v, numbers.Integral) and not isinstance(v, bool):
-        return int(v)
-    x = _number(v, where)
-    if not math.isfinite(x) or x != int(x):
-        raise InputError(f"{where} must be a whole number, got {v!r}")
-    return int(x)
-
-
-def _text_number(s: str, where: str, integer: bool = False):
-    try:
-        return int(s) if integer and s.lstrip("+-").isdigit() else float(s)
-    except ValueError:
-        raise InputError(f"{where} must be a {'whole ' if integer else ''}number, got {s!r}") from None
+    def number(self, v, where: str, integer: bool = False):
+        """A number inside this option's range (the one validator, :func:`gshlab.inputs.number`)."""
+        return number(v, where, self.low, self.high, self.low_open, self.high_open, integer=integer, unit=self.unit)
 
 
 def _items(value, where: str, what: str) -> list:
-    if isinstance(value, str):
+    if isinstance(value, (str, bytes, bytearray)):
         raise InputError(f"{where} takes {what}, not the text {value!r}")
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
         return [value]
@@ -240,7 +213,7 @@ def _params(value, where: str) -> dict:
         if isinstance(v, dict):
             out[k] = _params(v, f"{where}.{k}")
         else:
-            out[k] = _number(v, f"parameter {k}")
+            out[k] = number(v, f"parameter {k}")
     return out
 
 
@@ -398,6 +371,9 @@ STRESS_MAX = 1.0e5  # kPa (100 MPa: far beyond grain crushing)
 STRAIN_RATE_RANGE = (1e-10, 1e2)  # 1/s
 STRESS_RATE_RANGE = (1e-6, 1e6)  # kPa/s
 MAX_POINTS = 100_000  # output points per segment
+#: the most output rows of one command (all models; a sweep: all points), unless --max-rows says otherwise: some
+#: 3 GB of memory at the ~600 bytes a row of a run takes (gshlab.tests_lab.common.row_bytes)
+MAX_ROWS_DEFAULT = 5_000_000
 #: the engine's own bounds (gshlab.engine.driver.MAX_STEPS_CAP, gshlab.engine.path.DURATION_RANGE; a test holds them
 #: equal), repeated here so that the command line is checked without importing the engine
 MAX_STEPS_CAP = 10_000_000
@@ -467,7 +443,13 @@ VERBOSE = Option("verbose", "bool", False, "print cost and error estimate per mo
 
 MODEL_OPTIONS = (MODEL, MATERIAL, PARAMS, IGS, H0, EFFECTS)
 START_OPTIONS = (P0, SIGMA0, E0)
-RUN_OPTIONS = (TOL, INTEGRATOR, MAX_STEPS)
+MAX_SECONDS = Option("max_seconds", "float", None, "wall-time budget of the run, all its models (none by default): "
+                     "past it the run stops (time_budget) and what it computed is saved as NAME.partial.* (exit 1)",
+                     unit="s", low=0.0, low_open=True, high=1e9, sweep=False)
+MAX_ROWS = Option("max_rows", "int", MAX_ROWS_DEFAULT, "the most output rows the command may make (every model; a sweep: "
+                  "every point), estimated before it runs, with the memory they take: beyond it the command is "
+                  "refused", low=1, high=10**10, sweep=False)
+RUN_OPTIONS = (TOL, INTEGRATOR, MAX_STEPS, MAX_SECONDS, MAX_ROWS)
 OUTPUT_OPTIONS = (CSV, PLOT, JSON, VERBOSE)
 #: the start options that exclude each other
 START_EXCLUSIVE = (("p0", "sigma0"),)

@@ -1,20 +1,26 @@
 """``gshlab run FILE.toml``: any mixed stress/strain path from a declarative file (format: docs/paths.md).
 
 The file's top-level keys are the options of this test (model, material, tol, integrator, igs, effects, params,
-max_steps, u_pore, name), checked by the same declarations as the command line and the Python keywords (strictly
+max_steps, max_seconds, max_rows, u_pore, name), checked by the same declarations as the command line and the Python keywords (strictly
 typed: ``igs = "no"`` is an error, not true), plus the ``[start]`` table and the ``[[segment]]`` list. A segment may
 follow a measured table (``table = "file.csv"``): one segment per row, its controls going ``to`` the row's values.
 """
 from __future__ import annotations
 
+from ..inputs import number
 from . import tables
 from .options import (
+    E0,
     EFFECTS,
+    H0,
     INTEGRATOR,
     MATERIAL,
+    MAX_ROWS,
+    MAX_SECONDS,
     MAX_STEPS,
     MODEL_OPTIONS,
     OUTPUT_OPTIONS,
+    P0,
     STRESS_MAX,
     TOL,
     LabTest,
@@ -25,6 +31,7 @@ from .options import (
 #: the options a file may set (and the command line or keywords override)
 FILE_OPTIONS = (
     with_default(MODEL_OPTIONS[0], ("vw",)), MATERIAL, *MODEL_OPTIONS[2:4], EFFECTS, TOL, INTEGRATOR, MAX_STEPS,
+    MAX_SECONDS, MAX_ROWS,
     Option("u_pore", "bool", False, "add the excess pore pressure column u_pore (σ_r at the start − σ_r)"),
     Option("name", "str", None, "a name for the path (metadata)"),
 )
@@ -36,6 +43,11 @@ START_KEYS = {"p0", "sig_a", "sig_r", "sig", "e0", "h0", "Tg0"}
 MAX_REPEAT = 100_000
 MAX_SEGMENTS = 1_000_000
 MAX_STOPS = 100
+#: what a control may move ``by`` or ``to``: a strain less than 1 (100 %) in magnitude (the triaxial's axial strain
+#: range), a stress within ±STRESS_MAX
+STRAIN_MAX = 1.0
+#: the largest spin rate of a run file's segment, each component (1/s; the engine's own bound is its rate range)
+SPIN_MAX = 1e2
 
 
 def _check_keys(d: dict, allowed: set, where: str, hint: str = "") -> None:
@@ -50,9 +62,19 @@ def raise_input(message: str):
     raise InputError(message)
 
 
-def _number(v, where: str, low=None, high=None, integer=False) -> float:
-    opt = Option(where, "int" if integer else "float", None, low=low, high=high)
-    return opt.check(v, "toml")
+def _declared(option: Option, v, where: str):
+    """A start value in the range the command line gives the same quantity (``sig_r = 0`` is outside (0, 1e5])."""
+    return number(v, where, option.low, option.high, option.low_open, option.high_open, unit=option.unit)
+
+
+def _check_control(c, where: str):
+    """A control's ``by``/``to`` within what an element test can mean (a rate has the engine's own range)."""
+    if c.mode in ("by", "to"):
+        strain = c.name.startswith("eps")
+        limit = STRAIN_MAX if strain else STRESS_MAX
+        number(c.value, f"{where}: {c.name} = {{{c.mode} = …}}", -limit, limit, low_open=strain, high_open=strain,
+               unit="" if strain else "kPa")
+    return c
 
 
 def _segments(d, where: str) -> list:
@@ -72,7 +94,8 @@ def _segment(d, where: str, targets=()):
     """A Segment from its table ``d``; ``targets``: further controls (the "to" values of a measured row)."""
     from ..engine.path import CONTROL_NAMES, Control, Segment
 
-    controls = [Control.parse(k, v) for k, v in d.items() if k in CONTROL_NAMES] + list(targets)
+    controls = [_check_control(c, where) for c in
+                [Control.parse(k, v) for k, v in d.items() if k in CONTROL_NAMES] + list(targets)]
     stops = d.get("stop", [])
     if isinstance(stops, str):
         stops = [stops]
@@ -81,12 +104,12 @@ def _segment(d, where: str, targets=()):
     spin = d.get("spin", [0.0, 0.0, 0.0])
     if not (isinstance(spin, list) and len(spin) == 3):
         raise_input(f"{where}: spin must be three numbers [w23, w13, w12] (rates, 1/s)")
-    spin = tuple(_number(x, f"{where}: spin", -1e2, 1e2) for x in spin)
+    spin = tuple(number(x, f"{where}: spin", -SPIN_MAX, SPIN_MAX) for x in spin)
     steps = d.get("steps")
     if steps is not None:
-        steps = int(_number(steps, f"{where}: steps", 1, MAX_STEPS.high, integer=True))
-    duration = _number(d.get("duration", 1.0), f"{where}: duration")
-    points = int(_number(d.get("points", 50), f"{where}: points", 1, 100_000, integer=True))
+        steps = int(number(steps, f"{where}: steps", 1, MAX_STEPS.high, integer=True))
+    duration = number(d.get("duration", 1.0), f"{where}: duration")
+    points = int(number(d.get("points", 50), f"{where}: points", 1, 100_000, integer=True))
     name = d.get("name", where)
     if not isinstance(name, str):
         raise_input(f"{where}: name must be text")
@@ -122,7 +145,7 @@ def _table_segments(d: dict, where: str) -> list:
         if Control.parse(k, d[k]).mode in ("by", "to"):
             raise_input(f"{where}: {k} = {d[k]!r}: beside a table a control holds (\"hold\") or moves at a rate "
                         "({rate = X}); by and to would act on every row")
-    every = int(_number(d.get("every", 1), f"{where}: every", 1, MAX_SEGMENTS, integer=True))
+    every = int(number(d.get("every", 1), f"{where}: every", 1, MAX_SEGMENTS, integer=True))
     rows = list(range(every, len(data), every))
     if not rows or rows[-1] != len(data) - 1:
         rows.append(len(data) - 1)
@@ -137,7 +160,7 @@ def _table_segments(d: dict, where: str) -> list:
             k = int(np.argmax(~(dt > 0.0)))
             raise_input(f"{where}: time must increase from row to row (data row {rows[k] + 1} does not)")
     else:
-        total = _number(d.get("duration", float(len(data) - 1)), f"{where}: duration", 0.0)
+        total = number(d.get("duration", float(len(data) - 1)), f"{where}: duration", 0.0)
         if not total > 0.0:
             raise_input(f"{where}: duration must be positive")
         dt = np.diff(np.array([0] + rows, float)) * total / (len(data) - 1)
@@ -153,14 +176,17 @@ def _table_segments(d: dict, where: str) -> list:
     return out
 
 
-def parse_path(segments):
-    """The ``[[segment]]`` list (with ``repeat`` blocks) -> a Path."""
+def parse_path(segments, rows_check=None):
+    """The ``[[segment]]`` list (with ``repeat`` blocks) -> a Path. ``rows_check(rows)``, if given, sees the output
+    rows of the path as they grow, before a repeat block is expanded (it raises beyond a budget)."""
     from ..engine.path import Path, repeat
 
     if not isinstance(segments, list) or not segments:
         raise_input("the file needs at least one [[segment]]")
     out: list = []
     cycle = 0
+    rows = 1
+    check = rows_check or (lambda n: None)
     for i, d in enumerate(segments, 1):
         where = f"segment {i}"
         if isinstance(d, dict) and "repeat" in d:
@@ -168,7 +194,7 @@ def parse_path(segments):
             block = d.get("block")
             if not isinstance(block, list) or not block:
                 raise_input(f"{where}: repeat needs [[segment.block]] tables")
-            times = int(_number(d["repeat"], f"{where}: repeat", 1, MAX_REPEAT, integer=True))
+            times = int(number(d["repeat"], f"{where}: repeat", 1, MAX_REPEAT, integer=True))
             if len(out) + times * len(block) > MAX_SEGMENTS:
                 raise_input(f"{where}: {times} repetitions of {len(block)} segments exceed the cap of "
                             f"{MAX_SEGMENTS} segments in a path")
@@ -176,10 +202,15 @@ def parse_path(segments):
             if len(out) + times * len(segs) > MAX_SEGMENTS:
                 raise_input(f"{where}: {times} repetitions of {len(segs)} segments exceed the cap of "
                             f"{MAX_SEGMENTS} segments in a path")
+            rows += times * sum(sg.points for sg in segs)
+            check(rows)
             out.extend(repeat(segs, times, first_cycle=cycle + 1))
             cycle += times
         else:
-            out.extend(_segments(d, where))
+            segs = _segments(d, where)
+            rows += sum(sg.points for sg in segs)
+            check(rows)
+            out.extend(segs)
         if len(out) > MAX_SEGMENTS:
             raise_input(f"{where}: the path has more than {MAX_SEGMENTS} segments")
     return Path(out)
@@ -197,23 +228,21 @@ def parse_start(d, model, material):
     _check_keys(d, START_KEYS, "[start]")
 
     def stress(key):
-        return _number(d[key], f"start.{key}", 0.0, STRESS_MAX)
+        return _declared(P0, d[key], f"start.{key}")
 
-    e0 = default_e0(model.label, material) if "e0" not in d else _number(d["e0"], "start.e0", 0.0, 10.0)
-    if e0 <= 0.0:
-        raise_input("start.e0 must be positive")
+    e0 = default_e0(model.label, material) if "e0" not in d else _declared(E0, d["e0"], "start.e0")
     opts = {}
     if "h0" in d and "igs" in model.effect_names():
         h0 = d["h0"]
-        opts["h0"] = np.array([_number(x, "start.h0", -1e-2, 1e-2) for x in h0]) if isinstance(h0, list) else \
-            np.array([_number(h0, "start.h0", -1e-2, 1e-2), 0.0, 0.0, 0.0, 0.0, 0.0])
+        opts["h0"] = np.array([_declared(H0, x, "start.h0") for x in h0]) if isinstance(h0, list) else \
+            np.array([_declared(H0, h0, "start.h0"), 0.0, 0.0, 0.0, 0.0, 0.0])
     if "Tg0" in d and "tg_dynamic" in model.effect_names():
-        opts["Tg0"] = _number(d["Tg0"], "start.Tg0", 0.0, 1e6)
+        opts["Tg0"] = number(d["Tg0"], "start.Tg0", 0.0, 1e6)
     if "sig" in d:
         s = d["sig"]
         if not (isinstance(s, list) and len(s) == 6):
             raise_input("start.sig must be six numbers [s11, s22, s33, s23, s13, s12] in kPa")
-        s = np.array([_number(x, "start.sig", -STRESS_MAX, STRESS_MAX) for x in s])
+        s = np.array([number(x, "start.sig", -STRESS_MAX, STRESS_MAX) for x in s])
         r2 = np.sqrt(2.0)
         return Start(np.array([s[0], s[1], s[2], r2 * s[3], r2 * s[4], r2 * s[5]]), e0, opts)
     if "sig_a" in d or "sig_r" in d:
@@ -234,12 +263,14 @@ def check_start_options(d, specs) -> None:
 
 
 def _run(values: dict, command: str):
-    from .common import model_specs, pore_pressure, run_lab
+    from .common import model_specs, pore_pressure, refuse_rows, row_bytes, run_lab
 
     doc = values["document"]
-    path = parse_path(doc.get("segment"))
+    specs = model_specs(values["model"], values["igs"])
+    per_row = sum(row_bytes(sum(v.size for v in s.cls.internal)) for s in specs)
+    path = parse_path(doc.get("segment"), lambda rows: refuse_rows(rows * len(specs), rows * per_row, values))
     start_doc = doc.get("start", {})
-    check_start_options(start_doc, model_specs(values["model"], values["igs"]))
+    check_start_options(start_doc, specs)
     scene = "run" if any(any(sg.spin) for sg in path.segments) else "run-coaxial"
     return run_lab(values, lambda m: path, command=command, scene=scene,
                    start_for=lambda m, material: parse_start(start_doc, m, material),
@@ -265,21 +296,18 @@ RUN = LabTest("run", "Run any mixed stress/strain path from a TOML file (format:
                *OUTPUT_OPTIONS), _run, figure="axisym")
 
 
-def read_toml(path: str) -> dict:
-    """A TOML file -> dict; every way to fail is bad input."""
+def read_toml(path: str, what: str = "TOML file") -> dict:
+    """A TOML file -> dict; every way to fail is bad input (a FIFO or a device is refused unread, and so is a file
+    beyond :data:`gshlab.inputs.MAX_TOML_BYTES`)."""
     import tomllib
+
+    from .. import inputs
 
     if not isinstance(path, str):
         raise_input(f"a run file is a file name or a dict, got {path!r}")
+    data = inputs.read_input(path, what, inputs.MAX_TOML_BYTES)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise_input(f"file not found: {path}")
-    except IsADirectoryError:
-        raise_input(f"{path} is a folder, not a TOML file")
-    except PermissionError:
-        raise_input(f"cannot read {path}: permission denied")
+        return tomllib.loads(data.decode("utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise_input(f"malformed TOML in {path}: {e}")
     except UnicodeDecodeError:
@@ -292,7 +320,7 @@ def read_run_file(path: str) -> dict:
     """A run file -> its dict, with the measured tables of its segments found relative to the file's folder."""
     import os
 
-    doc = read_toml(path)
+    doc = read_toml(path, "run file")
     folder = os.path.dirname(os.path.abspath(path))
 
     def resolve(seg):

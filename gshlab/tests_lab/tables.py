@@ -24,6 +24,7 @@ export) are dropped and counted; a row empty in only some of them is an error. T
 """
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 
 from ..errors import InputError
@@ -126,15 +127,18 @@ def _name_table(value, key: str, allowed: tuple, where: str) -> dict:
 SNIFF_BYTES = 65536
 
 
-def sniff(path: str) -> tuple[str, str]:
+def sniff(path) -> tuple[str, str]:
     """(separator, decimal mark) of a CSV as spreadsheets export it: ',' and '.', or ';' (or a tab) with decimal
     commas — what a spreadsheet writes where the comma is the decimal mark. The separator is the one of ';', tab
     and ',' the header line holds most of (a header with none is one column: ','); the decimal mark is ',' where
     the separator is not a comma and a data cell reads digits, comma, digits."""
     import re
 
-    with open(path, "rb") as fh:
-        head = fh.read(SNIFF_BYTES).decode("utf-8-sig")
+    if isinstance(path, (bytes, bytearray)):  # the file's bytes, already read
+        head = bytes(path[:SNIFF_BYTES]).decode("utf-8-sig", errors="ignore")
+    else:
+        with open(path, "rb") as fh:
+            head = fh.read(SNIFF_BYTES).decode("utf-8-sig")
     lines = [ln for ln in head.splitlines() if ln.strip()]
     if not lines:
         return ",", "."
@@ -160,16 +164,16 @@ def read_csv_text(path: str, where: str):
     (:func:`sniff`); the frame's ``attrs["dialect"]`` says which. Bad input names ``where``."""
     import pandas as pd
 
+    from .. import inputs
+
+    try:  # a regular file within the size cap (a FIFO or /dev/zero is refused unread), read once
+        data = inputs.read_input(path, "CSV file", inputs.MAX_TABLE_BYTES)
+    except InputError as e:
+        raise InputError(f"{where}: {e}") from None
     try:
-        sep, decimal = sniff(path)
-        raw = pd.read_csv(path, sep=sep, dtype=str, keep_default_na=False, na_values=[""], skipinitialspace=True,
-                          skip_blank_lines=False, encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(f"{where}: file not found: {path}") from None
-    except IsADirectoryError:
-        raise InputError(f"{where}: {path} is a folder, not a CSV file") from None
-    except PermissionError:
-        raise InputError(f"{where}: cannot read {path}: permission denied") from None
+        sep, decimal = sniff(data)
+        raw = pd.read_csv(io.BytesIO(data), sep=sep, dtype=str, keep_default_na=False, na_values=[""],
+                          skipinitialspace=True, skip_blank_lines=False, encoding="utf-8-sig")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
         raise InputError(f"{where}: cannot read {path} as CSV: {' '.join(str(e).split())}") from None
     raw.columns = [str(c) for c in raw.columns]
