@@ -1,8 +1,11 @@
 """Writing results: CSV and JSON, atomically (a temporary file in the target's folder, then a rename), so an
-existing file is only ever replaced by a complete new one."""
+existing file is only ever replaced by a complete new one; and all the outputs of a command together
+(:func:`committed_together`): every one written to its temporary file first, the renames only once all are
+complete, so that an output that cannot be written (a full disk) leaves every other one untouched."""
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import json
 import math
 import os
@@ -14,9 +17,79 @@ from pathlib import Path
 from .errors import InputError
 
 
+#: the outputs of the command being written (:func:`committed_together`), None outside
+_STAGE: contextvars.ContextVar = contextvars.ContextVar("gshlab_outputs", default=None)
+_renaming = False
+
+
+def committing() -> bool:
+    """Whether the outputs of a command are being renamed into place now (a stop signal waits until they are)."""
+    return _renaming
+
+
+class _Stage:
+    """The outputs of one command: temporary files waiting for their rename, and what goes to stdout after it."""
+
+    def __init__(self):
+        self.files: list = []  # (temporary, target, permissions)
+        self.stdout: list = []  # callables writing to stdout, in order
+
+    def commit(self) -> None:
+        """Rename every temporary over its target — the outputs are replaced together, within microseconds: the
+        command line's stop signals wait for the last rename (:func:`committing`) — then write what goes to
+        stdout."""
+        global _renaming
+        _renaming = True
+        try:
+            while self.files:
+                tmp, path, perm = self.files[0]
+                os.chmod(tmp, perm)
+                os.replace(tmp, path)
+                self.files.pop(0)
+        finally:
+            _renaming = False
+        for write in self.stdout:
+            write()
+
+    def discard(self) -> None:
+        for tmp, _, _ in self.files:
+            with contextlib.suppress(OSError):
+                os.remove(tmp)
+        self.files.clear()
+
+
+@contextlib.contextmanager
+def committed_together():
+    """The outputs written inside this block (:func:`atomic_write`, :func:`write_csv`, :func:`write_json`, figures)
+    are committed together at its end: each is written to its temporary file beside its target, and only when every
+    one is complete are they renamed into place (then the output that goes to stdout, if any, is written). An error
+    or a signal before that renames nothing and removes every temporary file: the targets are left as they were.
+    A target that is not a regular file (/dev/null, a FIFO) is written directly, at its turn."""
+    stage = _Stage()
+    token = _STAGE.set(stage)
+    try:
+        yield stage
+        stage.commit()
+    except BaseException:
+        stage.discard()
+        raise
+    finally:
+        _STAGE.reset(token)
+
+
+def _to_stdout(write) -> None:
+    """Write to stdout now, or after the renames when the outputs are committed together."""
+    stage = _STAGE.get()
+    if stage is None:
+        write()
+    else:
+        stage.stdout.append(write)
+
+
 @contextlib.contextmanager
 def atomic_write(path, mode: str = "w"):
-    """Open a temporary file beside ``path``; on success rename it over ``path``, on any error or interrupt delete
+    """Open a temporary file beside ``path``; on success rename it over ``path`` (inside
+    :func:`committed_together`: when every output of the command is complete), on any error or interrupt delete
     it, so ``path`` is only ever replaced by a complete file. A symbolic link is written through (its target is
     replaced); a file that is not a regular one (``/dev/null``, a FIFO) is written directly: there is nothing to
     clobber."""
@@ -40,6 +113,10 @@ def atomic_write(path, mode: str = "w"):
             umask = os.umask(0)
             os.umask(umask)
             perm = 0o666 & ~umask
+        stage = _STAGE.get()
+        if stage is not None:
+            stage.files.append((tmp, path, perm))
+            return
         os.chmod(tmp, perm)
         os.replace(tmp, path)
     except BaseException:
@@ -65,8 +142,11 @@ def write_csv(df, path) -> None:
     :class:`gshlab.table.Table` (the same bytes, without pandas)."""
     check_finite(df)
     if str(path) == "-":
-        df.to_csv(sys.stdout, index=False, float_format="%.10g", lineterminator="\n")
-        sys.stdout.flush()
+        def write():
+            df.to_csv(sys.stdout, index=False, float_format="%.10g", lineterminator="\n")
+            sys.stdout.flush()
+
+        _to_stdout(write)
         return
     with atomic_write(path) as fh:
         df.to_csv(fh, index=False, float_format="%.10g", lineterminator="\n")
@@ -94,7 +174,7 @@ def _jsonable(x):
 def write_json(meta: dict, path) -> None:
     text = json.dumps(_jsonable(meta), indent=2, allow_nan=False) + "\n"
     if str(path) == "-":
-        sys.stdout.write(text)
+        _to_stdout(lambda: sys.stdout.write(text))
         return
     with atomic_write(path) as fh:
         fh.write(text)
@@ -133,6 +213,8 @@ class OutputPlan:
         seen: dict = {}
         files = {k: v for k, v in self.paths.items() if v != "-"}
         for k, v in files.items():
+            if not v.strip():
+                raise InputError(f"{spell[k]} needs a file name, got {v!r}")
             if k in figures:
                 suffix = Path(v).suffix.lower().lstrip(".")
                 if suffix not in FIGURE_FORMATS:
@@ -197,7 +279,14 @@ def _identity(path: str):
 
 def _unwritable(path: str) -> str | None:
     """Why ``path`` cannot be written (None if it can): checked by creating a file in its folder, the way
-    :func:`atomic_write` will."""
+    :func:`atomic_write` will. A name the system refuses (too long, a loop of links) is a reason too."""
+    try:
+        return _why_unwritable(path)
+    except OSError as e:
+        return e.strerror or str(e)
+
+
+def _why_unwritable(path: str) -> str | None:
     p = Path(os.path.realpath(path))
     if p.is_dir():
         return "it is a folder"
@@ -207,12 +296,15 @@ def _unwritable(path: str) -> str | None:
         if not os.access(p, os.W_OK) or not p.stat().st_mode & 0o222:
             return "the file is read-only"
     folder = p.parent
+    # where a link points elsewhere, name the folder the file would really go to
+    via = f"it is a link to {os.readlink(path)}, and " if os.path.islink(path) else ""
+    shown_folder = folder if via else Path(path).parent
     if not folder.is_dir():
-        return f"{Path(path).parent} {'is not a folder' if folder.exists() else 'does not exist'}"
+        return f"{via}{shown_folder} {'is not a folder' if folder.exists() else 'does not exist'}"
     try:
         fd, probe = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=folder)
     except OSError as e:
-        return f"cannot create a file in {Path(path).parent or '.'} ({e.strerror or e})"
+        return f"{via}cannot create a file in {shown_folder} ({e.strerror or e})"
     os.close(fd)
     with contextlib.suppress(OSError):
         os.remove(probe)

@@ -26,7 +26,7 @@ SCENE_NAMES = ("triaxial", "oedometer", "cyclic", "stiff", "stiff-gsh")
                    "line is always printed)")
 def bench(quick, csv_path, plot_path, scenes, integrators, repeat, audit_path):
     """Work-precision data and diagrams: every integrator's error against a converged reference vs CPU time."""
-    from ..io import OutputPlan, write_csv
+    from ..io import OutputPlan, committed_together, write_csv
     from ..studies.bench import run_bench, work_precision_figure
 
     from ..studies.audit_check import audit_table, summary
@@ -39,16 +39,17 @@ def bench(quick, csv_path, plot_path, scenes, integrators, repeat, audit_path):
     t0 = time.perf_counter()
     df = run_bench(quick=quick, scenes=list(scenes) or None, integrators=list(integrators) or None,
                    repeat=repeat, log=log)
-    if csv_path:
-        write_csv(df, outputs.target("csv"))
-    if plot_path:
-        from ..plot import save
-
-        save(work_precision_figure(df), outputs.target("plot"))
     log("the audit against the rerun, per lab scene and model (gshlab.studies.audit_check):")
     audits = audit_table(log=log)
-    if audit_path:  # no rerun (viscosity, a refused rerun): empty cells, never NaN
-        write_csv(audits.astype(object).where(audits.notna(), ""), outputs.target("audit-csv"))
+    with committed_together():  # every output at the end, together
+        if csv_path:
+            write_csv(df, outputs.target("csv"))
+        if plot_path:
+            from ..plot import save
+
+            save(work_precision_figure(df), outputs.target("plot"))
+        if audit_path:  # no rerun (viscosity, a refused rerun): empty cells, never NaN
+            write_csv(audits.astype(object).where(audits.notna(), ""), outputs.target("audit-csv"))
     log(summary(audits))
     log(f"gshlab bench: {len(df)} runs in {time.perf_counter() - t0:.1f} s")
     if not csv_path:

@@ -55,7 +55,7 @@ def _run_values(given: dict, kw: dict) -> dict:
 def finish(test, run, outputs, settings: dict | None = None) -> int:
     """Write the outputs atomically (partials on failure), report stops, print the summary; the exit code.
     ``settings``: the output options that are not files (``verbose``, ``increment``)."""
-    from ..io import write_csv, write_json
+    from ..io import committed_together, write_csv, write_json
     from ..tests_lab.options import run_outputs
 
     settings = settings or {}
@@ -65,17 +65,18 @@ def finish(test, run, outputs, settings: dict | None = None) -> int:
     failed = bool(run.failed)
     if failed:
         meta["partial"] = True
-    if outputs.get("csv"):
-        write_csv(df, outputs.target("csv", failed))
-    for out_name, table in tables.items():
-        if outputs.get(out_name):
-            write_csv(table, outputs.target(out_name, failed))
-    if outputs.get("json"):
-        write_json(meta, outputs.target("json", failed))
-    if outputs.get("plot") and len(df):
-        from ..plot import save
+    with committed_together():
+        if outputs.get("csv"):
+            write_csv(df, outputs.target("csv", failed))
+        for out_name, table in tables.items():
+            if outputs.get(out_name):
+                write_csv(table, outputs.target(out_name, failed))
+        if outputs.get("json"):
+            write_json(meta, outputs.target("json", failed))
+        if outputs.get("plot") and len(df):
+            from ..plot import save
 
-        save(figure(test, run, df, tables, settings), outputs.target("plot", failed))
+            save(figure(test, run, df, tables, settings), outputs.target("plot", failed))
     for name, s in run.stopped:
         tag = "stopped at a physical limit" if s.kind == "limit" else "FAILED"
         click.echo(f"gshlab: {name} {tag}: {s.reason} (output row {s.step}): {s.message}", err=True)

@@ -63,7 +63,7 @@ def run_sweep_command(test, kw: dict, own: dict) -> int:
     from pathlib import Path
 
     from ..errors import InputError
-    from ..io import OutputPlan, write_json
+    from ..io import OutputPlan, committed_together, write_json
     from ..studies.output import write_table
     from ..studies.sweep import run_sweep
 
@@ -87,23 +87,24 @@ def run_sweep_command(test, kw: dict, own: dict) -> int:
     st = meta["status"]
     failed = st["ok"] + st["limit"] == 0
     dropped = {}
-    if outputs.get("csv"):
-        dropped["table"] = write_table(res.frame, outputs.target("csv", failed))
-    if outputs.get("summary"):
-        dropped["summary"] = write_table(res.summary, outputs.target("summary", failed))
-    if outputs.get("errors"):
-        write_table(res.errors, outputs.target("errors", failed))
-    if outputs.get("table") and res.cycles is not None:
-        dropped["cycles"] = write_table(res.cycles, outputs.target("table", failed))
-    meta["columns_dropped"] = {k: v for k, v in dropped.items() if v}
-    if outputs.get("json"):
-        write_json(meta, outputs.target("json", failed))
-    if outputs.get("plot"):
-        from ..plot import save
-        from ..studies.figures import sweep_figure
+    with committed_together():
+        if outputs.get("csv"):
+            dropped["table"] = write_table(res.frame, outputs.target("csv", failed))
+        if outputs.get("summary"):
+            dropped["summary"] = write_table(res.summary, outputs.target("summary", failed))
+        if outputs.get("errors"):
+            write_table(res.errors, outputs.target("errors", failed))
+        if outputs.get("table") and res.cycles is not None:
+            dropped["cycles"] = write_table(res.cycles, outputs.target("table", failed))
+        meta["columns_dropped"] = {k: v for k, v in dropped.items() if v}
+        if outputs.get("json"):
+            write_json(meta, outputs.target("json", failed))
+        if outputs.get("plot"):
+            from ..plot import save
+            from ..studies.figures import sweep_figure
 
-        fig = sweep_figure(test.name, res.frame, res.summary, res.axes, res.metadata, increment)
-        save(fig, outputs.target("plot", failed))
+            fig = sweep_figure(test.name, res.frame, res.summary, res.axes, res.metadata, increment)
+            save(fig, outputs.target("plot", failed))
     to_err = outputs.stdout_taken
     rate = meta["runs_per_second"]
     click.echo(f"sweep {test.name}: {meta['points']} points, {meta['runs']} runs in {meta['seconds']:.2f} s "
@@ -272,18 +273,19 @@ class _CampaignCommand(click.Command):
 
 def finish_calibration(cal, outputs) -> int:
     """Write the outputs (``NAME.partial.*`` when the fit did not converge), print the summary; the exit code."""
-    from ..io import write_csv, write_json
+    from ..io import committed_together, write_csv, write_json
 
     rep = cal.report
     ok = cal.converged
-    if outputs.get("csv"):
-        write_csv(cal.frame(), outputs.target("csv", not ok))
-    if outputs.get("json"):
-        write_json(rep, outputs.target("json", not ok))
-    if outputs.get("plot"):
-        from ..plot import save
+    with committed_together():
+        if outputs.get("csv"):
+            write_csv(cal.frame(), outputs.target("csv", not ok))
+        if outputs.get("json"):
+            write_json(rep, outputs.target("json", not ok))
+        if outputs.get("plot"):
+            from ..plot import save
 
-        save(cal.figure(), outputs.target("plot", not ok))
+            save(cal.figure(), outputs.target("plot", not ok))
     click.echo("\n".join(summary_lines(rep)), err=outputs.stdout_taken)
     if not ok:
         where = " (outputs saved as NAME.partial.*)" if outputs.paths else ""
