@@ -38,6 +38,7 @@ from ..tests_lab.options import Option
 from .grid import MAX_POINTS, Axis, KeyResolver, apply_point, build_axes, expand
 
 MAX_BATCH = 250  # points per task when the batch size is automatic
+ROW_PROBES = 64  # probe points whose rows are counted (evenly among them) for the estimate of the sweep's table
 #: the sweep's own options (beside the test's): one declaration for the command line and the Python function
 OWN_OPTIONS = {o.name: o for o in (
     Option("samples", "int", None, "number of random samples (crossed with the grid)", low=1, high=MAX_POINTS),
@@ -308,15 +309,19 @@ def execute_in_process(batches, progress) -> tuple[list, list]:
 # ---------------------------------------------------------------------------------------------- local processes
 #: a batch whose worker process dies is run again in a fresh worker, at most this many times in all
 MAX_ATTEMPTS = 3
-#: how often a worker looks whether its parent (the sweep) is still there, in seconds
+#: how often a worker looks whether its parent (the sweep) is still there, and shows it is alive, in seconds
 WATCHDOG_SECONDS = 0.5
+#: a worker that has shown no sign of life for this long (seconds of the sweep's own running time: stopped with
+#: SIGSTOP, a frozen machine) is killed and replaced; its batch runs again, as a dead worker's does
+HEARTBEAT_TIMEOUT = 30.0
 
 
-def _die_with_parent(parent: int) -> None:
+def _die_with_parent(parent: int, beat=None) -> None:
     """In a worker: end when the sweep's process ends, whatever ends it (even SIGKILL, which it cannot catch).
     Linux delivers SIGKILL at the parent's death (``PR_SET_PDEATHSIG``); everywhere a watchdog thread polls the
-    parent's pid. Ctrl-C is left to the sweep: the terminal sends it to the whole process group, and the sweep then
-    stops its workers itself."""
+    parent's pid, and writes the time into ``beat`` (shared memory) to show the sweep that this worker lives: a
+    stopped worker writes nothing. Ctrl-C is left to the sweep: the terminal sends it to the whole process group,
+    and the sweep then stops its workers itself."""
     import signal
     import threading
 
@@ -331,15 +336,17 @@ def _die_with_parent(parent: int) -> None:
 
     def watch():
         while os.getppid() == parent:
+            if beat is not None:
+                beat.value = time.monotonic()
             time.sleep(WATCHDOG_SECONDS)
         os._exit(1)
 
     threading.Thread(target=watch, name="gshlab-parent-watchdog", daemon=True).start()
 
 
-def _worker(conn, parent: int) -> None:
+def _worker(conn, parent: int, beat=None) -> None:
     """A local worker process: batches in, results out, one at a time, until told to stop or the sweep is gone."""
-    _die_with_parent(parent)
+    _die_with_parent(parent, beat)
     while True:
         try:
             batch = conn.recv()
@@ -372,10 +379,13 @@ class _Workers:
 
     def start(self) -> None:
         mine, theirs = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_worker, args=(theirs, os.getpid()), daemon=True, name="gshlab-sweep-worker")
+        beat = self.ctx.Value("d", time.monotonic(), lock=False)
+        proc = self.ctx.Process(target=_worker, args=(theirs, os.getpid(), beat), daemon=True,
+                                name="gshlab-sweep-worker")
         proc.start()
         theirs.close()
         mine.proc = proc
+        mine.beat, mine.alive_at = beat, (beat.value, time.monotonic())
         self.procs.append(proc)
         self.jobs[mine] = None
 
@@ -398,14 +408,37 @@ class _Workers:
         return conn.proc, job
 
     def wait(self) -> tuple[list, list]:
-        """(workers with a message, workers whose process ended without one)."""
+        """(workers with a message, workers whose process ended without one — or that showed no sign of life for
+        HEARTBEAT_TIMEOUT seconds of this process's running time: those are killed first)."""
         from multiprocessing.connection import wait
 
         by_sentinel = {c.proc.sentinel: c for c in self.jobs}
-        ready = wait(list(self.jobs) + list(by_sentinel))
+        while True:
+            before = time.monotonic()
+            ready = wait(list(self.jobs) + list(by_sentinel), timeout=WATCHDOG_SECONDS)
+            frozen = self.frozen(ready, before, time.monotonic())
+            for c in frozen:
+                c.frozen = True
+                c.proc.kill()  # a stopped process dies of SIGKILL too
+            if ready or frozen:
+                break
         talking = [r for r in ready if r in self.jobs]
         ended = [by_sentinel[r] for r in ready if r in by_sentinel and by_sentinel[r] not in talking]
-        return talking, ended
+        return talking, ended + [c for c in frozen if c not in ended and c not in talking]
+
+    def frozen(self, ready, before: float, now: float) -> list:
+        """The workers whose heartbeat has not moved for HEARTBEAT_TIMEOUT seconds of this process's own time: a
+        wait that took far longer than asked (this process was stopped itself, Ctrl-C's sibling Ctrl-Z stops the
+        whole process group) renews every worker's time instead of judging it."""
+        starved = now - before > 4 * WATCHDOG_SECONDS + 1.0
+        out = []
+        for c in self.jobs:
+            value, since = c.alive_at
+            if c.beat.value != value or starved:
+                c.alive_at = (c.beat.value, now)
+            elif now - since > HEARTBEAT_TIMEOUT and c not in ready:
+                out.append(c)
+        return out
 
     def close(self, timeout: float = 5.0) -> None:
         """Stop every worker: ask, then terminate, then kill, and wait for each: no process of the sweep is left."""
@@ -423,8 +456,9 @@ class _Workers:
 
 
 def execute_local(batches, jobs: int, progress) -> tuple[list, list]:
-    """Local worker processes, at most ``jobs``. A worker that dies (killed, out of memory) loses only its batch,
-    which runs again in a fresh worker, :data:`MAX_ATTEMPTS` times in all, before its points become ``error``; if
+    """Local worker processes, at most ``jobs``. A worker that dies (killed, out of memory) or shows no sign of life
+    for :data:`HEARTBEAT_TIMEOUT` seconds (stopped, frozen: it is killed) loses only its batch, which runs again in a
+    fresh worker, :data:`MAX_ATTEMPTS` times in all, before its points become ``error``; if
     workers die again and again with nothing coming back, the remaining batches become ``error``. Every worker is
     stopped however this returns or raises (Ctrl-C, a stop signal), and dies with this process if it is killed."""
     from collections import deque
@@ -467,7 +501,8 @@ def execute_local(batches, jobs: int, progress) -> tuple[list, list]:
                 proc, job = pool.drop(conn)
                 proc.join(1.0)
                 losses += 1
-                why = f"exit code {proc.exitcode}"
+                why = (f"no sign of life for {HEARTBEAT_TIMEOUT:g} s: killed" if getattr(conn, "frozen", False)
+                       else f"exit code {proc.exitcode}")
                 if job is not None and job[1] < MAX_ATTEMPTS:
                     todo.appendleft((job[0], job[1] + 1))
                 elif job is not None:
@@ -574,10 +609,48 @@ def prepare(test: str, options: dict, grid=(), random=(), samples=None, seed=0, 
     models = list(MODELS) if chosen == ("all",) else parse_models(chosen)
     axes = build_axes(KeyResolver(lab, models), grid, random, samples)
     points = expand(axes, samples, seed)
-    for values in _probe_points(axes, points):
+    counts = []
+    probes = _probe_points(axes, points)
+    counted = set(range(0, len(probes), max(1, len(probes) // ROW_PROBES)))
+    for k, values in enumerate(probes):
         bound = lab.bind(apply_point(options, axes, values), source)
         build_models(dict(bound, model=tuple(models)), None)
+        if k in counted:
+            counts.append(_rows_of(lab, bound))
+    check_sweep_rows(counts, len(points), bound, source)
     return lab, dict(options), axes, points, models
+
+
+def _rows_of(lab, bound: dict):
+    """(rows, bytes) one point makes — its run checked to the last detail, not run — or None for a probe test and
+    for a point that cannot run (a start its model refuses: that point's error, as it runs, not the sweep's)."""
+    from ..tests_lab.common import RowCount, counting_rows
+
+    if "max_rows" not in bound:
+        return None
+    with counting_rows():
+        try:
+            lab.run(bound, "rows")
+        except RowCount as c:
+            return c.rows, c.bytes
+        except InputError:
+            return None
+    return None
+
+
+def check_sweep_rows(counts: list, n_points: int, bound: dict, source: str) -> None:
+    """The sweep's long table estimated before anything runs — the mean rows and bytes of the probe points (the
+    first and last point, each value of each key) times the points — and refused beyond ``max_rows``."""
+    counts = [c for c in counts if c is not None]
+    if not counts:
+        return
+    rows = n_points * sum(c[0] for c in counts) / len(counts)
+    mem = n_points * sum(c[1] for c in counts) / len(counts)
+    cap = bound["max_rows"]
+    if rows > cap:
+        raise InputError(f"the sweep would make about {rows:.3g} output rows ({n_points} points; about "
+                         f"{mem / 1e9:.3g} GB of memory), more than the {cap:.3g} allowed: fewer points or output "
+                         f"points, or raise {'--max-rows' if source == 'cli' else 'max_rows'}")
 
 
 def _probe_points(axes: list, points: list) -> list:

@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..materials import common_material, default_material, get_material
 from ..models.base import Model
 from ..models.registry import model_class
-from .options import spelled
+from .options import MAX_ROWS_DEFAULT, spelled
 
 DEFAULT_P0 = 100.0  # kPa
 DEFAULT_E0 = 0.7  # a material without a default void ratio
@@ -421,13 +421,22 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
     for model in models:
         path: Path = path_for(model)
         start: Start = start_for(model, material)
-        initial_vector(model, start)
+        with blaming_given_parameters(values, model):
+            initial_vector(model, start)
         cases.append((model, path, start))
+    rows, mem = count_rows(cases)
+    if _COUNT_ROWS.get():
+        raise RowCount(rows, mem)
+    refuse_rows(rows, mem, values)
     run = LabRun(command, options=jsonable_options(values), scene=scene)
     auto = EffectChoice.parse(values.get("effects")).is_auto
+    budget = values.get("max_seconds")
+    deadline = None if budget is None else time.monotonic() + budget
     for model, path, start in cases:
-        res = simulate(model, path, start, integrator=values["integrator"], tol=values["tol"],
-                       max_steps=values["max_steps"])
+        left = None if deadline is None else max(deadline - time.monotonic(), 1e-9)
+        with blaming_given_parameters(values, model):
+            res = simulate(model, path, start, integrator=values["integrator"], tol=values["tol"],
+                           max_steps=values["max_steps"], max_seconds=left)
         if extra is not None:
             res.extra.update(extra(res))
         check_void_ratio(res, getattr(model, "material", None))
@@ -441,6 +450,72 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
                 res.stats.audit_backend = "python" if interpreted else "numba"
         run.results.append(res)
     return run
+
+
+@contextlib.contextmanager
+def blaming_given_parameters(values: dict, model: Model):
+    """A start the model refuses (bad input) names the parameters the user gave it, the likely cause (an absurd
+    ``--param A0=1e300`` makes the start state overflow)."""
+    try:
+        yield
+    except InputError as e:
+        given = split_overrides([model.label], values.get("params")).get(model.label) or {}
+        if not given:
+            raise
+        units = {p.name: p.unit for p in type(model).parameters}
+        text = ", ".join(f"{k} = {v:g}{' ' + units[k] if units.get(k) not in (None, '', '-') else ''}"
+                         for k, v in given.items())
+        raise InputError(f"{e} (with the parameters given: {text})") from None
+
+
+def row_bytes(nq: int) -> int:
+    """The memory one output row of a run of a model with ``nq`` state variables takes while the run is held and
+    written, in bytes: the state row as the driver collects it (a NumPy row of 7 + nq numbers, ~112 bytes of its
+    own), the stacked states, the table's columns (measured: ~560 bytes a row for vw; tests/test_promises.py holds
+    the estimate to what a run takes)."""
+    return 112 + 16 * (7 + nq) + 8 * 16
+
+
+def count_rows(cases) -> tuple[int, int]:
+    """(rows, bytes) a run of ``cases`` (model, path, start) makes: the start and every segment's points."""
+    rows = mem = 0
+    for model, path, _ in cases:
+        n = 1 + sum(seg.points for seg in path.segments)
+        rows += n
+        mem += n * row_bytes(model.nq)
+    return rows, mem
+
+
+def refuse_rows(rows: int, mem: float, values: dict, what: str = "the run") -> None:
+    """InputError when ``rows`` (taking ``mem`` bytes) exceed the run's ``max_rows``, naming both and the option."""
+    cap = values.get("max_rows") or MAX_ROWS_DEFAULT
+    if rows > cap:
+        raise InputError(f"{what} would make {rows:.3g} output rows (about {mem / 1e9:.3g} GB of memory), more than "
+                         f"the {cap:.3g} allowed: fewer points, segments or models, or raise "
+                         f"{spelled('max_rows', values.get('_source', 'api'))}")
+
+
+class RowCount(Exception):
+    """Raised by :func:`run_lab` inside :func:`counting_rows` instead of running (and before any refusal of its
+    rows): what the run would make."""
+
+    def __init__(self, rows: int, mem: int):
+        super().__init__(rows, mem)
+        self.rows, self.bytes = rows, mem
+
+
+_COUNT_ROWS = contextvars.ContextVar("gshlab_count_rows", default=False)
+
+
+@contextlib.contextmanager
+def counting_rows():
+    """Inside this block a lab run checks everything, then raises :class:`RowCount` instead of running (a sweep
+    estimates its table before any point runs)."""
+    token = _COUNT_ROWS.set(True)
+    try:
+        yield
+    finally:
+        _COUNT_ROWS.reset(token)
 
 
 def check_void_ratio(res, material: str | None) -> None:
