@@ -498,22 +498,31 @@ def _small_batches(n_points: int, per_batch: int):
                   audit=False) for k in range(0, n_points, per_batch)]
 
 
+def _signalling_workers_once(sig: int, total: int):
+    """A sweep's progress that, when the first batch comes back, sends ``sig`` to every worker (one is busy with the
+    next); and the list of the workers it signalled."""
+    from gshlab.studies.sweep import Progress
+
+    hit = []
+
+    class Once(Progress):
+        def update(self, n):
+            super().update(n)
+            if not hit:
+                for pid in _workers(os.getpid()):
+                    os.kill(pid, sig)
+                    hit.append(pid)
+
+    return Once(total, 1, enabled=False), hit
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
 def test_killed_workers_lose_no_batch():
     from gshlab.studies.sweep import Progress, execute_in_process, execute_local
 
     batches = _small_batches(12, 2)
-    killed = []
-
-    class KillWorkersOnce(Progress):
-        def update(self, n):  # the first batch came back: kill every worker (one is busy with the next)
-            super().update(n)
-            if not killed:
-                for pid in _workers(os.getpid()):
-                    os.kill(pid, signal.SIGKILL)
-                    killed.append(pid)
-
-    packs, _ = execute_local(batches, 2, KillWorkersOnce(12, 1, enabled=False))
+    progress, killed = _signalling_workers_once(signal.SIGKILL, 12)
+    packs, _ = execute_local(batches, 2, progress)
     assert killed
     assert [e for p in packs for e in p.errors] == []
     assert sorted(r["point"] for p in packs for r in p.summary) == list(range(12))
@@ -1328,18 +1337,9 @@ def test_a_stopped_worker_is_replaced_and_its_batch_runs_again(monkeypatch):
 
     monkeypatch.setattr(sw, "HEARTBEAT_TIMEOUT", 3.0)
     batches = _small_batches(8, 2)
-    stopped = []
-
-    class StopWorkersOnce(sw.Progress):
-        def update(self, n):  # the first batch came back: stop every worker (one is busy with the next)
-            super().update(n)
-            if not stopped:
-                for pid in _workers(os.getpid()):
-                    os.kill(pid, signal.SIGSTOP)
-                    stopped.append(pid)
-
+    progress, stopped = _signalling_workers_once(signal.SIGSTOP, 8)
     t0 = time.monotonic()
-    packs, _ = sw.execute_local(batches, 2, StopWorkersOnce(8, 1, enabled=False))
+    packs, _ = sw.execute_local(batches, 2, progress)
     assert stopped and time.monotonic() - t0 < 120
     assert [e for p in packs for e in p.errors] == []
     assert sorted(r["point"] for p in packs for r in p.summary) == list(range(8))

@@ -64,7 +64,8 @@ def _committing() -> bool:
 
 def _again_soon(signum: int, after: float = 1e-3) -> None:
     """The signal pending again in ``after`` seconds (from another thread: raised here, it would be handled at the
-    handler's next bytecode, inside the handler), when numba's helper has long returned."""
+    handler's next bytecode, inside the handler), when numba's helper has long returned and the renames are done
+    (if not, it is put off again)."""
     import _thread
     import threading
 
