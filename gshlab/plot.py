@@ -739,13 +739,13 @@ def yield_figure(df, flows: dict | None = None, title: str = "", first: dict | N
         ax0.plot([0, 1.6 * np.cos(a)], [0, 1.6 * np.sin(a)], color="0.6", lw=0.7, ls=":")
         ax0.text(1.65 * np.cos(a), 1.65 * np.sin(a), name, ha="center", va="center", fontsize=9, color="0.4")
     ax0.set_aspect("equal")
-    where = f"p = {', '.join(f'{p:g}' for p in ps)} kPa" + (" (GSH's flow loops labelled with p)" if against_p else "")
+    where = f"p = {', '.join(f'{p:g}' for p in ps)} kPa" + ("\n(GSH's flow loops labelled with p)" if against_p else "")
     ax0.set(xlabel="deviatoric plane, (σ_2 − σ_3)/(√2 p) [-]", ylabel="(2σ_1 − σ_2 − σ_3)/(√6 p) [-]",
             title=f"limit surfaces (σ_s/p) and flow directions on them\n{where}")
     ax0.legend(loc="upper left", fontsize=8)
     if against_p:
         axs[0].set(ylabel="Mohr–Coulomb angle φ [°]",
-                   title="against p: ● compression, ■ extension; open: another surface comes first")
+                   title="against p: ● compression, ■ extension\nopen: another surface comes first")
         axs[1].set(ylabel="flow angle to normal [°]")
         axs[2].set(xlabel="mean stress p [kPa]", ylabel="dilatancy −dε_v/dε_q [-]")
         for a in axs:

@@ -684,9 +684,10 @@ def _phi_figure(rep: Report, res, dens: list, step: Step):
     ax[2].set(xlabel="p0 [kPa]", ylabel="ε_v at the end [%] (compaction +)", title="volume change against p0")
     for a in ax:
         a.grid(True, alpha=0.3)
-    _legend(ax[1], handles=[Line2D([], [], color="k", ls=["-", "--", ":", "-."][j % 4], marker="o", ms=3,
+    # no marker on these handles: in a short handle the marker hides the gap that tells "--" from "-"
+    _legend(ax[1], handles=[Line2D([], [], color="k", ls=["-", "--", ":", "-."][j % 4],
                                    label=f"p0 = {fmt(p, 'g')} kPa") for j, p in enumerate(sorted(set(s["p0"])))],
-            fontsize=7)
+            fontsize=7, handlelength=3.5)
     handles = [Line2D([], [], lw=2, label=m, **_style(m, k)) for k, m in enumerate(models)]
     handles += [Line2D([], [], color="k", ls=["-", "--", ":"][j % 3], marker=markers[j % 5], ms=5,
                        label=f"e0 = {fmt(e, 'g')} ({_point_label(rep, dens, e)})") for j, e in enumerate(dens)]
