@@ -34,7 +34,7 @@ def rows_error(res, ref, every=1) -> float:
 
 
 @pytest.mark.parametrize("name,igs,path_for,points", CASES)
-@pytest.mark.parametrize("integrator", ["dopri5", "sdirk4"])
+@pytest.mark.parametrize("integrator", ["dopri5", "sdirk4", "radau5"])
 def test_many_output_points_cost_no_more_and_are_as_accurate_at_the_shared_points(name, igs, path_for, points,
                                                                                   integrator):
     material = "karlsruhe-gshfit" if name == "gsh" else None  # the GSH set that shears to 20 %
@@ -73,18 +73,19 @@ def test_output_rows_honour_the_tolerance_on_the_bench_scenes(scene, points):
     start = sc.start(bm, model)
     path = _with_points(sc.path(), points)
     ref = simulate(model, path, start, integrator="dopri5", tol=1e-12)
-    for integrator in ("dopri5", "sdirk4"):
+    for integrator in ("dopri5", "sdirk4", "radau5"):
         for tol in (1e-4, 1e-6, 1e-8):
             res = simulate(model, path, start, integrator=integrator, tol=tol)
             assert res.stopped is None and len(res.t) == len(ref.t)
             assert path_error(res, ref) <= 1.5 * tol, (integrator, tol, path_error(res, ref))
 
 
-def test_a_stop_condition_row_is_the_located_state_and_the_rows_before_it_are_interpolated():
+@pytest.mark.parametrize("integrator", ["dopri5", "radau5"])
+def test_a_stop_condition_row_is_the_located_state_and_the_rows_before_it_are_interpolated(integrator):
     model = build_model("vw")
     start = start_state({"p0": 100.0}, model, None)
     seg = Segment([Control("eps_a", "by", 0.2), Control("sig_r", "hold")], points=1000, stops=["q >= 150"])
-    res = simulate(model, Path([seg]), start, tol=1e-8)
+    res = simulate(model, Path([seg]), start, integrator=integrator, tol=1e-8)
     df = res.frame()
     assert df.q.iloc[-1] == pytest.approx(150.0, rel=1e-9)
     assert (df.q.iloc[:-1] < 150.0).all() and np.all(np.diff(res.t) > 0.0)
@@ -116,7 +117,7 @@ def test_the_segment_end_is_a_real_step_so_segments_restart_from_an_integrated_s
     assert np.abs(res.strain[-1]).max() < 1e-15
 
 
-@pytest.mark.parametrize("integrator", ["dopri5", "sdirk4"])
+@pytest.mark.parametrize("integrator", ["dopri5", "sdirk4", "radau5"])
 def test_undrained_vw_reversals_crossing_the_isotropic_axis_keep_the_tolerance(integrator):
     # vw's rate form has a kink at an isotropic stress (its Lode-angle function F), which an undrained reversal
     # crosses mid-segment; the embedded estimates and the continuous extension miss it (steps across it: 10 tol for

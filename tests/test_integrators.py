@@ -58,6 +58,12 @@ def slope(ns, errs):
     return -np.polyfit(np.log(ns), np.log(errs), 1)[0]
 
 
+def exact_on_the_strain_path(integ) -> bool:
+    """p(t) on the isotropic strain path is a quadratic in t (dp/dε_v ∝ √p): a collocation method of stage order
+    ≥ 2 reproduces it to round-off, so its order shows on the stress path alone."""
+    return getattr(integ, "stage_order", 1) >= 2
+
+
 def test_every_integrator_is_covered_by_an_order_or_convergence_test():
     assert set(TABLEAU) | set(SCIPY) == set(registry())
     assert any(registry()[n].implicit for n in TABLEAU), "an implicit tableau method is registered"
@@ -74,7 +80,10 @@ def test_observed_order_matches_declared_order(name):
         ns = [64, 128, 256]
     e_strain = [strain_error(integ, n)[0] for n in ns]
     e_stress = [stress_error(integ, n)[0] for n in [n // 4 for n in ns]]
-    assert abs(slope(ns, e_strain) - integ.order) < 0.3, (e_strain, slope(ns, e_strain))
+    if exact_on_the_strain_path(integ):
+        assert max(e_strain) < 1e-12, e_strain
+    else:
+        assert abs(slope(ns, e_strain) - integ.order) < 0.3, (e_strain, slope(ns, e_strain))
     assert abs(slope(ns, e_stress) - integ.order) < 0.3, (e_stress, slope(ns, e_stress))
 
 
@@ -96,6 +105,17 @@ def test_output_points_between_the_steps_converge_with_the_declared_order(name):
         assert len(df) == 8 and res.stats.steps == n
         exact = MODEL.isotropic_p(100.0, df.eps_v.to_numpy())
         errs.append(float(np.max(np.abs(df.p.to_numpy() - exact) / exact)))
+    if exact_on_the_strain_path(integ):
+        # exact there (its continuous extension too): the rows of the stress path, ε_v(p) in closed form
+        assert max(errs) < 1e-12, errs
+        errs = []
+        for n in [n // 4 for n in ns]:
+            res = run_with(integ, [Control("sig_a", "to", 400.0), Control("sig_r", "to", 400.0)], n, points=7)
+            df = res.frame()
+            assert len(df) == 8 and res.stats.steps == n
+            exact = (100.0 ** 0.5 / 6e4) * (df.p.to_numpy() ** 0.5 - 100.0 ** 0.5) / 0.5
+            errs.append(float(np.max(np.abs(df.eps_v.to_numpy() - exact)) / exact[-1]))
+        ns = [n // 4 for n in ns]
     assert abs(slope(ns, errs) - integ.order) < 0.3, (errs, slope(ns, errs))
 
 
@@ -176,16 +196,21 @@ def test_tableaus_are_consistent():
 
 
 def _order_conditions(A, b, c):
-    """Residuals of the Runge-Kutta order conditions up to order 4 (Butcher), in order of the trees."""
+    """Residuals of the Runge-Kutta order conditions up to order 5 (Butcher: 1, 1, 2, 4 and 9 trees), in order of
+    the trees."""
     Ac = A @ c
+    Ac2, AAc = A @ c ** 2, A @ Ac
     return np.array([b.sum() - 1, b @ c - 1 / 2, b @ c ** 2 - 1 / 3, b @ Ac - 1 / 6, b @ c ** 3 - 1 / 4,
-                     b @ (c * Ac) - 1 / 8, b @ (A @ c ** 2) - 1 / 12, b @ (A @ Ac) - 1 / 24])
+                     b @ (c * Ac) - 1 / 8, b @ Ac2 - 1 / 12, b @ AAc - 1 / 24,
+                     b @ c ** 4 - 1 / 5, b @ (c ** 2 * Ac) - 1 / 10, b @ (c * Ac2) - 1 / 15, b @ (c * AAc) - 1 / 30,
+                     b @ Ac ** 2 - 1 / 20, b @ (A @ c ** 3) - 1 / 20, b @ (A @ (c * Ac)) - 1 / 40,
+                     b @ (A @ Ac2) - 1 / 60, b @ (A @ AAc) - 1 / 120])
 
 
 @pytest.mark.parametrize("name", [n for n in TABLEAU if registry()[n].implicit])
 def test_implicit_tableau_order_conditions_and_l_stability(name):
     integ = get_integrator(name)
-    n_cond = {1: 1, 2: 2, 3: 4, 4: 8}
+    n_cond = {1: 1, 2: 2, 3: 4, 4: 8, 5: 17}
     assert np.abs(_order_conditions(integ.A, integ.b, integ.c)[:n_cond[integ.order]]).max() < 1e-14
     assert np.abs(_order_conditions(integ.A, integ.b_hat, integ.c)[:n_cond[integ.est_order]]).max() < 1e-14
     # the embedded solution is genuinely of lower order (else the estimate would vanish)
@@ -244,3 +269,74 @@ def test_intergranular_strain_cycles_converge_with_the_tolerance():
     assert errs[0] < 1e-5 and errs[1] < 1e-7, errs
     rk4 = simulate(model, _with_steps(path, 30_000), start, integrator="rk4")
     assert path_error(rk4, ref) < 3e-7
+
+
+def test_radau5_is_radau_iia_with_radau5s_constants():
+    # the tableau is the three-stage Radau IIA collocation method (nodes: the Radau points, A from the collocation
+    # conditions Σ_j a_ij c_j^(k−1) = c_i^k / k), and what the stepper derives from it is RADAU5's published
+    # transformation, eigenvalues and error weights (Hairer & Wanner's Fortran code, to its 20 digits)
+    integ = get_integrator("radau5")
+    A, c = integ.A[1:, 1:], integ.c[1:]
+    assert np.allclose(c, [(4 - np.sqrt(6)) / 10, (4 + np.sqrt(6)) / 10, 1.0], rtol=0, atol=1e-16)
+    for k in (1, 2, 3):
+        assert np.allclose(A @ c ** (k - 1), c ** k / k, rtol=0, atol=1e-15)
+    k = integ.constants
+    T = np.array([[9.1232394870892942792e-02, -0.14125529502095420843, -3.0029194105147424492e-02],
+                  [0.24171793270710701896, 0.20412935229379993199, 0.38294211275726193779],
+                  [0.96604818261509293619, 1.0, 0.0]])
+    TI = np.array([[4.3255798900631553510, 0.33919925181580986954, 0.54177053993587487119],
+                   [-4.1787185915519047273, -0.32768282076106238708, 0.47662355450055045196],
+                   [-0.50287263494578687595, 2.5719269498556054292, -0.59603920482822492497]])
+    assert np.allclose(k["T"], T, rtol=0, atol=1e-14) and np.allclose(k["TI"], TI, rtol=0, atol=1e-13)
+    cube = (81.0 ** (1 / 3), 9.0 ** (1 / 3))
+    u1, alph, beta = (6 + cube[0] - cube[1]) / 30, (12 - cube[0] + cube[1]) / 60, (cube[0] + cube[1]) * 3 ** 0.5 / 60
+    cno = alph ** 2 + beta ** 2
+    assert np.isclose(k["gamma"], 1 / u1, rtol=1e-14) and np.isclose(k["gamma0"], u1, rtol=1e-14)
+    assert np.isclose(k["alpha"], alph / cno, rtol=1e-14) and np.isclose(k["beta"], beta / cno, rtol=1e-14)
+    assert np.allclose(k["Lambda"], [[k["gamma"], 0, 0], [0, k["alpha"], -k["beta"]], [0, k["beta"], k["alpha"]]],
+                       rtol=0, atol=1e-13)
+    s6 = np.sqrt(6.0)
+    assert np.allclose(k["dd"], [-(13 + 7 * s6) / 3, (-13 + 7 * s6) / 3, -1 / 3], rtol=1e-13)
+    # the nodes are a Radau quadrature: Ω(1) = ∫₀¹ (t − c1)(t − c2)(t − 1) dt = 0 (the dense output's correction
+    # vanishes at both ends of a step)
+    assert abs(np.polyval(np.concatenate([k["omega"][::-1], [0.0]]), 1.0)) < 1e-15
+
+
+def _collocation_weights(integ, theta):
+    """b(θ) over (f0, K1, K2, K3) of radau5's continuous extension (gshlab.engine.steppers._prepare_collocation_dense)
+    without its filter (the non-stiff limit h‖J‖ → 0): y(θ) = y0 + h Σ b_j(θ) K_j, Z = h A K."""
+    A = integ.A[1:, 1:]
+    c1, c2 = integ.c[1], integ.c[2]
+    om = integ.constants["omega"]
+    rows = []
+    for j in range(4):  # the weights are linear in the K_j: one unit K at a time (h = 1)
+        K = np.eye(4)[j]
+        z1, z2, z3 = A @ K[1:]
+        ak = (z1 - z2) / (c1 - c2)
+        q1 = (z2 - z3) / (c2 - 1)
+        q2 = (ak - q1) / (c1 - 1)
+        q3 = q2 - (ak - z1 / c1) / c2
+        s = theta - 1.0
+        poly = z3 + s * (q1 + (s - c2 + 1) * (q2 + (s - c1 + 1) * q3))
+        slope0 = q1 - (1 + c2) * q2 + (c1 * c2 + c1 + c2) * q3
+        a = (K[0] - slope0) / integ.constants["omega0"]
+        rows.append(poly + a * theta * (om[0] + theta * (om[1] + theta * (om[2] + theta * om[3]))))
+    return np.array(rows)
+
+
+def test_radau5_continuous_extension_meets_the_order_conditions_of_order_4():
+    # y(θ) = y0 + h Σ b_j(θ) K_j must satisfy Σ b_j(θ) Φ_j(τ) = θ^ρ(τ)/γ(τ) for every tree of order ≤ 4 (dense
+    # order 4: local error O(h⁵)), and reproduce the step at θ = 1; the collocation polynomial alone (without the
+    # slope at θ = 0) meets them only to order 3
+    integ = get_integrator("radau5")
+    A, c = integ.A, integ.c
+    Ac = A @ c
+    trees = [(1, np.ones_like(c), 1), (2, c, 2), (3, c ** 2, 3), (3, Ac, 6), (4, c ** 3, 4), (4, c * Ac, 8),
+             (4, A @ c ** 2, 12), (4, A @ Ac, 24)]
+    for theta in (0.1, 0.37, 0.5, 0.81, 1.0):
+        b = _collocation_weights(integ, theta)
+        for rho, phi, gamma in trees:
+            assert abs(b @ phi - theta ** rho / gamma) < 1e-13, (theta, rho, gamma)
+    assert np.allclose(_collocation_weights(integ, 1.0), integ.b, atol=1e-14)
+    b = _collocation_weights(integ, 0.37)
+    assert max(abs(b @ (c ** 4) - 0.37 ** 5 / 5), abs(b @ (A @ c ** 3) - 0.37 ** 5 / 20)) > 1e-5

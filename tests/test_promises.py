@@ -1305,7 +1305,7 @@ def test_the_one_validator(value, ok):
 
 
 def test_the_segment_buffers_hold_exactly_the_arrays_the_allocators_make():
-    """The segment loop keeps its workspaces in two flat buffers (so that a paused call resumes): their views have
+    """The segment loop keeps its workspaces in flat buffers (so that a paused call resumes): their views have
     the shapes and types of gshlab.engine.steppers.new_step_work and gshlab.engine.rhs.new_work, and none overlaps
     another."""
     from gshlab.engine.rhs import new_work
@@ -1315,16 +1315,18 @@ def test_the_segment_buffers_hold_exactly_the_arrays_the_allocators_make():
     def py(f):
         return getattr(f, "py_func", f)
 
-    for s, ny, implicit in [(7, 19, False), (5, 15, True), (2, 13, False)]:
-        nf, ni = buffer_sizes(s, ny, ny - 7, implicit)
-        loop, y, fy, sw, work = py(_views)(np.zeros(nf), np.zeros(ni, dtype=np.int64), s, ny, ny - 7, implicit)
-        for got, want in ((sw, py(new_step_work)(s, ny, implicit)), (work, new_work(ny - 7))):
+    for s, ny, implicit, kind in [(7, 19, False, 0), (5, 15, True, 1), (2, 13, False, 0), (4, 15, True, 2)]:
+        nf, ni, nc = buffer_sizes(s, ny, ny - 7, implicit, kind)
+        loop, y, fy, sw, work = py(_views)(np.zeros(nf), np.zeros(ni, dtype=np.int64), np.zeros(nc, dtype=complex), s,
+                                           ny, ny - 7, implicit, kind)
+        for got, want in ((sw, py(new_step_work)(s, ny, implicit, kind)), (work, new_work(ny - 7))):
             assert got._fields == want._fields
             for name, a, b in zip(got._fields, got, want):
                 assert (a.shape, a.dtype, a.flags.c_contiguous) == (b.shape, b.dtype, True), name
         views = [loop, y, fy, *sw, *work]
         assert sum(v.size for v in views if v.dtype == float) == nf and loop.size == LOOP_SIZE
-        assert sum(v.size for v in views if v.dtype != float) == ni
+        assert sum(v.size for v in views if v.dtype == np.int64) == ni
+        assert sum(v.size for v in views if v.dtype == complex) == nc
         assert not any(np.shares_memory(a, b) for i, a in enumerate(views) for b in views[i + 1:])
 
 

@@ -43,7 +43,7 @@ def stress_error(res, m):
     return np.abs(res.stress - sig).max() / np.abs(sig).max()
 
 
-@pytest.mark.parametrize("integrator", ["dopri5", "sdirk4", "scipy-Radau"])
+@pytest.mark.parametrize("integrator", ["dopri5", "sdirk4", "radau5", "auto", "scipy-Radau"])
 def test_constant_strain_rate_matches_closed_form(integrator):
     m = model(tau=1.0)  # not stiff: every method resolves it
     res = run_constant_rate(m, integrator, tol=1e-9)
@@ -58,14 +58,15 @@ def test_constant_strain_rate_matches_closed_form(integrator):
     assert np.abs(over - m.overstress_closed_form(D_CONST, res.t)).max() <= 1e-6 * np.abs(over).max()
 
 
-def test_creep_under_constant_stress_matches_closed_form():
+@pytest.mark.parametrize("integrator", ["sdirk4", "radau5"])
+def test_creep_under_constant_stress_matches_closed_form(integrator):
     # load at a constant strain rate, then hold every stress component: the overstress s decays as
     # exp(−(E_inf/E) t/τ) and the strain creeps by C⁻¹ s0 (E/E_inf)(1 − exp(−(E_inf/E) t/τ))
     m = model(tau=2.0)
     load = strain_rate_segment(D_CONST, 5.0, points=5)
     names = ("11", "22", "33", "23", "13", "12")
     hold = Segment([Control(f"sig_{ij}", "hold") for ij in names], duration=20.0, points=40)
-    res = simulate(m, Path([load, hold]), Start.isotropic(100.0, 0.7), integrator="sdirk4", tol=1e-10)
+    res = simulate(m, Path([load, hold]), Start.isotropic(100.0, 0.7), integrator=integrator, tol=1e-10)
     assert res.stopped is None
     k0 = 5  # last row of the loading segment
     s0 = res.y[k0, 7:13] - res.y[k0, 13:19]
@@ -106,29 +107,59 @@ def test_stiff_problem_costs_explicit_methods_stability_not_accuracy():
         assert st.rhs_evals * 5 < runs["dopri5", tol][1].rhs_evals, (tol, st.rhs_evals)
 
 
+def test_radau5_costs_a_fraction_of_sdirk4_on_the_stiff_model_and_auto_finds_it_stiff():
+    # the same stiff problem: radau5 (order 5, three coupled stages) reaches the tolerance with fewer evaluations
+    # than sdirk4 at tight tolerances; auto starts with dopri5, finds its steps held by stability and goes on with
+    # radau5 (dopri5+radau5), at a fraction of dopri5's cost and within tol
+    m = model(tau=1e-3)
+    for tol in (1e-4, 1e-8):
+        rad = run_constant_rate(m, "radau5", tol=tol)
+        sd = run_constant_rate(m, "sdirk4", tol=tol)
+        dop = run_constant_rate(m, "dopri5", tol=tol)
+        auto = run_constant_rate(m, "auto", tol=tol)
+        assert rad.stopped is None and auto.stopped is None
+        assert stress_error(rad, m) <= tol and stress_error(auto, m) <= tol
+        assert rad.stats.error_estimate >= stress_error(rad, m)  # an upper bound (its embedded solution's)
+        if tol == 1e-8:
+            assert 3 * rad.stats.rhs_evals < sd.stats.rhs_evals, (rad.stats.rhs_evals, sd.stats.rhs_evals)
+        assert auto.integrator == "dopri5+radau5" and auto.stiff_from["segment"] == 0
+        assert 0.0 < auto.stiff_from["time"] < 1.0  # found within the first tenth of the 10 s segment
+        assert 10 * auto.stats.rhs_evals < dop.stats.rhs_evals, (auto.stats.rhs_evals, dop.stats.rhs_evals)
+
+
+def test_auto_is_dopri5_to_the_last_digit_where_the_path_is_not_stiff():
+    m = model(tau=1.0)  # τ = T/10: dopri5's steps are held by accuracy
+    auto, dop = run_constant_rate(m, "auto", tol=1e-6), run_constant_rate(m, "dopri5", tol=1e-6)
+    assert auto.integrator == "dopri5" and auto.stiff_from is None
+    assert np.array_equal(auto.y, dop.y) and auto.stats.rhs_evals == dop.stats.rhs_evals
+
+
 def test_l_stable_fixed_steps_stay_accurate_where_explicit_ones_explode():
-    from gshlab.engine.integrators import ImplicitRK, get_integrator, registry
+    from gshlab.engine.integrators import get_integrator, registry
 
     m = model(tau=1e-4)
     rk4 = run_constant_rate(m, "rk4", steps=40)  # h = 0.25 s = 2500 τ: far outside RK4's stability interval
     assert rk4.stopped is not None or stress_error(rk4, m) > 1.0
-    base = get_integrator("sdirk4")
-    fixed = ImplicitRK("sdirk4-fixed-test", base.order, base.est_order, False, base.c, base.A, base.b, base.b_hat)
     reg = registry()
-    reg[fixed.name] = fixed
-    try:
-        res = run_constant_rate(m, fixed.name, steps=40)
-        assert res.stopped is None
-        assert stress_error(res, m) < 1e-6
-    finally:
-        reg.pop(fixed.name)
+    for name in ("sdirk4", "radau5"):
+        base = get_integrator(name)
+        fixed = type(base)(name + "-fixed-test", base.order, base.est_order, False, base.c, base.A, base.b,
+                           base.b_hat)
+        reg[fixed.name] = fixed
+        try:
+            res = run_constant_rate(m, fixed.name, steps=40)
+            assert res.stopped is None
+            assert stress_error(res, m) < 1e-6, name
+        finally:
+            reg.pop(fixed.name)
 
 
 @pytest.mark.parametrize("tau", [1e-4, 1.0])
-def test_implicit_error_estimate_tracks_true_error_on_the_stiff_model(tau):
+@pytest.mark.parametrize("integrator", ["sdirk4", "radau5"])
+def test_implicit_error_estimate_tracks_true_error_on_the_stiff_model(tau, integrator):
     m = model(tau=tau)
     for tol in (1e-5, 1e-7, 1e-9):
-        res = run_constant_rate(m, "sdirk4", tol=tol)
+        res = run_constant_rate(m, integrator, tol=tol)
         err = stress_error(res, m)
         assert err <= tol
         assert err <= 10.0 * res.stats.error_estimate + 1e-13, (tol, err, res.stats.error_estimate)

@@ -60,13 +60,14 @@ def scenes():
 @cli.command(context_settings=CONTEXT)
 def integrators():
     """List the integrators with their order and kind."""
-    from ..engine.integrators import registry
+    from ..engine.integrators import AUTO, get_integrator, registry
 
     for name, integ in registry().items():
         kind = "adaptive" if integ.adaptive else "fixed steps"
         if integ.implicit:
             kind += ", implicit"
         click.echo(f"{name:>14}  order {integ.order}  {kind:22}  {integ.description}")
+    click.echo(f"{AUTO:>14}  (the default)  {get_integrator(AUTO).description}")
 
 
 def _register() -> None:

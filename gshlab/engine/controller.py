@@ -24,10 +24,12 @@ from .status import STATUS_OK
 
 #: one segment's step-size control: ``adaptive`` (else ``fixed_steps`` equal steps over the segment), ``per_step``
 #: (tol per step instead of per unit step), the controller ``exponent`` 1/q, ``tol``, the durations of the path and
-#: the segment, the floor of the error target (``target_floor``, > 0 for implicit methods) and the step budget
-#: ``max_steps`` (accepted + rejected)
+#: the segment, the floor of the error target (``target_floor``, > 0 for implicit methods), the step budget
+#: ``max_steps`` (accepted + rejected) and ``stiff_check``: the number of accepted steps in a row held by stability
+#: after which an explicit method goes on with the stiff method the segment loop is given (0: it does not look;
+#: ``--integrator auto``, gshlab.engine.segment)
 Controller = namedtuple("Controller", ["adaptive", "per_step", "exponent", "tol", "total_duration",
-                                       "segment_duration", "target_floor", "fixed_steps", "max_steps"])
+                                       "segment_duration", "target_floor", "fixed_steps", "max_steps", "stiff_check"])
 
 SAFETY = 0.9  # fraction of the step the error model predicts
 MIN_FACTOR = 0.2  # the step shrinks at most to this fraction per proposal
@@ -44,14 +46,15 @@ START_GROWTH = 100.0  # the first step is at most this multiple of the trial Eul
 
 
 def make_controller(integ, tol: float, total_duration: float, segment_duration: float, fixed_steps: int,
-                    max_steps: int) -> Controller:
+                    max_steps: int, stiff_check: int = 0) -> Controller:
     """The :data:`Controller` of ``integ`` (a RungeKutta integrator) for one segment (``fixed_steps``: 0 when
     adaptive)."""
     q = float(integ.est_order)
     exponent = 1.0 / (q + 1.0) if integ.error_per_step else 1.0 / q
-    return Controller(bool(integ.adaptive), bool(integ.error_per_step), exponent, float(tol), float(total_duration),
+    return Controller(bool(integ.adaptive), bool(integ.error_per_step), exponent,
+                      float(integ.estimate_tolerance(tol)), float(total_duration),
                       float(segment_duration), IMPLICIT_TOL_FLOOR if integ.implicit else 0.0, int(fixed_steps),
-                      int(max_steps))
+                      int(max_steps), int(stiff_check))
 
 
 @kernel

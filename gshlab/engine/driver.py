@@ -20,7 +20,7 @@ from .status import (STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_NAMES, STATUS_NO_CON
                      STATUS_UNDERFLOW, STATUS_UNROUTED)
 from .control import ControlProblem
 from .events import STRESS_RANGE, EventSpec, event_function
-from .integrators import DEFAULT, get_integrator
+from .integrators import AUTO, DEFAULT, get_integrator
 from .linalg import SINGULAR_PIVOT, lu_factor6
 from .path import NX, Path, Segment, Start, is_real
 from .result import Result, RunStats, Stopped
@@ -219,6 +219,8 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     check_arguments(integrator, tol, max_steps, max_seconds)
     deadline = None if max_seconds is None else time.monotonic() + float(max_seconds)
     integ = get_integrator(integrator)
+    used = integ.name  # what integrated: auto says which of its methods did
+    stiff_from = None  # auto: the segment and time where it went on with its stiff method
     tol, max_steps = float(tol), int(max_steps)
     steps_per_segment = None if integ.adaptive else fixed_steps(integ, path, tol, max_steps)
     y = initial_vector(model, start)
@@ -244,6 +246,10 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
         steps = None if steps_per_segment is None else steps_per_segment[k]
         out = integrate(integ, prob, y, out_t, tol, T_total, steps, D, stats)
         stats.add(out)
+        if out.switched >= 0.0:  # auto: stiff from here on; the rest of the run with the stiff method
+            stiff_from = {"segment": k, "time": float(t0 + out.switched)}
+            used = f"{integ.explicit.name}+{integ.stiff.name}"
+            integ = integ.stiff
         n = len(out.t)
         ts.extend(t0 + out.t)
         ys.extend(out.y)
@@ -258,7 +264,9 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
         stopped = classify_stop(model, prob, out, y, len(ts) - 1, k, fixed_steps=not integ.adaptive)
         break
     Y = np.array(ys)
-    return Result(model=model, path=path, start=start, integrator=integ.name, tol=float(tol),
+    if used == AUTO:
+        used = integ.explicit.name
+    return Result(model=model, path=path, start=start, integrator=used, tol=float(tol), stiff_from=stiff_from,
                   t=np.array(ts), y=Y, segment=np.array(segs), cycle=np.array(cycles), stats=stats, stopped=stopped,
                   controls=stacked_controls(controls, len(path.segments)))
 

@@ -98,6 +98,9 @@ class Result:
     warnings: list = field(default_factory=list)
     #: (S, E, ẋ, spin) of each segment's control as solved (gshlab.engine.driver.stacked_controls)
     controls: tuple | None = None
+    #: --integrator auto: {"segment": k, "time": t} where the path turned out stiff and the run went on with the
+    #: stiff method (``integrator`` then names both, e.g. dopri5+radau5); None otherwise
+    stiff_from: dict | None = None
 
     @property
     def strain(self) -> np.ndarray:
@@ -160,6 +163,8 @@ class Result:
             d["variant_changes"] = dict(self.variant_changes)
         if self.variant_rows:
             d["variant_rows"] = dict(self.variant_rows)
+        if self.stiff_from is not None:
+            d["stiff_from"] = dict(self.stiff_from)
         if self.stopped is not None:
             d["stopped"] = self.stopped.as_dict()
         return d

@@ -29,9 +29,11 @@ from ..jit import kernel
 from .controller import after_failure, error_target, judge, starting_step, underflowed
 from .events import event_function, isotropic_crossing, locate_event
 from .rhs import EVALS, CONTROL_ITERATIONS, CONTROL_RESIDUAL, Norm, Work, error_norm, rhs
-from .status import STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_OK, STATUS_PAUSED, STATUS_STOP, STATUS_UNDERFLOW
-from .steppers import (DENSE_ROWS, FIXED_NEWTON_TOL, IMP_ETA, IMP_JACS, IMP_LUS, IMP_NTOL, IMP_SIZE, NEWTON_FRACTION,
-                       UNCONTROLLED_FLOOR, StepWork, after_accept, dense_at, prepare_dense, step)
+from .status import (STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_OK, STATUS_PAUSED, STATUS_STIFF, STATUS_STOP,
+                     STATUS_UNDERFLOW)
+from .steppers import (DENSE_ROWS, FIXED_NEWTON_TOL, IMP_ETA, IMP_JACS, IMP_LUS, IMP_NTOL, IMP_SIZE, IMP_TARGET,
+                       KIND_RADAU, NEWTON_FRACTION, SCRATCH_ROWS, STIFF_H_RHO, STIFF_RESET, UNCONTROLLED_FLOOR,
+                       StepWork, after_accept, dense_at, prepare_dense, step, stiffness_ratio)
 
 #: an output time less than this fraction of the output spacing before an event is the event's row (a stop placed on
 #: an output time is located there to the accuracy of the solution, not exactly: no near-duplicate row)
@@ -50,30 +52,37 @@ EVALS_PER_CALL = 50_000
 
 #: the loop's scalars, first in the float buffer: whether the segment has started, t, the next step h, the output
 #: row, accepted and rejected steps, the summed error estimates, the last failed status, whether the last
-#: proposal was rejected, and the floor of the strain block of the error norm (from the segment's initial rate);
-#: the state y follows them (``Y_AT``), then f(y) and the workspaces
-L_STARTED, L_T, L_H, L_IOUT, L_STEPS, L_REJECTED, L_ERR, L_FAIL, L_JUST_REJECTED, L_STRAIN_FLOOR = range(10)
-LOOP_SIZE = 10
+#: proposal was rejected, the floor of the strain block of the error norm (from the segment's initial rate), and
+#: the stiffness test's counts (accepted steps in a row held by stability, others since the last one); the state y
+#: follows them (``Y_AT``), then f(y) and the workspaces
+(L_STARTED, L_T, L_H, L_IOUT, L_STEPS, L_REJECTED, L_ERR, L_FAIL, L_JUST_REJECTED, L_STRAIN_FLOOR, L_STIFF_RUN,
+ L_NONSTIFF_RUN) = range(12)
+LOOP_SIZE = 12
 Y_AT = LOOP_SIZE
 #: the 6-vectors of the right-hand side's Work after its three 6 × 6 matrices (lam ... sigma_rate_size)
 _WORK_VECTORS = 9
 
 
-def buffer_sizes(s, ny, nq, implicit):
-    """(floats, integers) of the buffers of a segment with an s-stage tableau on a state of size ny (nq model
-    variables): the loop's scalars, y, f(y), the StepWork and the right-hand side's Work (gshlab.engine.steppers,
-    gshlab.engine.rhs: the same arrays as their allocators make, :func:`_views`)."""
+def buffer_sizes(s, ny, nq, implicit, kind=0):
+    """(floats, integers, complexes) of the buffers of a segment with an s-stage tableau of ``kind``
+    (gshlab.engine.steppers.KIND_*) on a state of size ny (nq model variables): the loop's scalars, y, f(y), the
+    StepWork and the right-hand side's Work (gshlab.engine.steppers, gshlab.engine.rhs: the same arrays as their
+    allocators make, :func:`_views`)."""
     nimp = ny if implicit else 1
+    nm = ny - 6 if kind == KIND_RADAU else nimp  # a collocation method factors the state past the strain
+    nc = nm if kind == KIND_RADAU else 1
     floats = LOOP_SIZE + 2 * ny
-    floats += s * ny + 3 * ny + 3 * nimp * nimp + 8 * ny + IMP_SIZE + DENSE_ROWS * ny
+    floats += s * ny + 3 * ny + nimp * nimp + 2 * nm * nm + SCRATCH_ROWS * ny + IMP_SIZE + DENSE_ROWS * ny
     floats += 3 * 36 + _WORK_VECTORS * 6 + 2 * nq + 3
-    return floats, nimp + 6
+    return floats, nm + nc + 6, 2 * nc * nc + 2 * ny
 
 
 @kernel
-def _views(fbuf, ibuf, s, ny, nq, implicit):
+def _views(fbuf, ibuf, cbuf, s, ny, nq, implicit, kind):
     """(loop, y, fy, StepWork, Work) as views of the buffers, in the layout of :func:`buffer_sizes`."""
     nimp = ny if implicit else 1
+    nm = ny - 6 if kind == KIND_RADAU else nimp
+    nc = nm if kind == KIND_RADAU else 1
     loop = fbuf[0:LOOP_SIZE]
     y = fbuf[Y_AT:Y_AT + ny]
     o = Y_AT + ny
@@ -85,25 +94,31 @@ def _views(fbuf, ibuf, s, ny, nq, implicit):
     err = fbuf[o + ny:o + 2 * ny]
     stage = fbuf[o + 2 * ny:o + 3 * ny]
     o += 3 * ny
-    n2 = nimp * nimp
-    jac = fbuf[o:o + n2].reshape((nimp, nimp))
-    M = fbuf[o + n2:o + 2 * n2].reshape((nimp, nimp))
-    M_lu = fbuf[o + 2 * n2:o + 3 * n2].reshape((nimp, nimp))
-    o += 3 * n2
-    scratch = fbuf[o:o + 8 * ny].reshape((8, ny))
-    o += 8 * ny
+    jac = fbuf[o:o + nimp * nimp].reshape((nimp, nimp))
+    o += nimp * nimp
+    M = fbuf[o:o + nm * nm].reshape((nm, nm))
+    M_lu = fbuf[o + nm * nm:o + 2 * nm * nm].reshape((nm, nm))
+    o += 2 * nm * nm
+    scratch = fbuf[o:o + SCRATCH_ROWS * ny].reshape((SCRATCH_ROWS, ny))
+    o += SCRATCH_ROWS * ny
     imp = fbuf[o:o + IMP_SIZE]
     o += IMP_SIZE
     dense = fbuf[o:o + DENSE_ROWS * ny].reshape((DENSE_ROWS, ny))
     o += DENSE_ROWS * ny
-    sw = StepWork(K, y1, err, stage, jac, M, M_lu, ibuf[0:nimp], scratch, imp, dense)
+    n2 = nc * nc
+    Mc = cbuf[0:n2].reshape((nc, nc))
+    Mc_lu = cbuf[n2:2 * n2].reshape((nc, nc))
+    cvec = cbuf[2 * n2:2 * n2 + 2 * ny].reshape((2, ny))
+    sw = StepWork(K, y1, err, stage, jac, M, M_lu, ibuf[0:nm], scratch, imp, dense, Mc, Mc_lu, ibuf[nm:nm + nc],
+                  cvec)
     H = fbuf[o:o + 36].reshape((6, 6))
     J = fbuf[o + 36:o + 72].reshape((6, 6))
     LU = fbuf[o + 72:o + 108].reshape((6, 6))
     o += 108
     v = o  # the 6-vectors
     o += _WORK_VECTORS * 6
-    work = Work(H, J, LU, ibuf[nimp:nimp + 6], fbuf[v:v + 6], fbuf[v + 6:v + 12], fbuf[v + 12:v + 18],
+    wi = nm + nc
+    work = Work(H, J, LU, ibuf[wi:wi + 6], fbuf[v:v + 6], fbuf[v + 6:v + 12], fbuf[v + 12:v + 18],
                 fbuf[v + 18:v + 24], fbuf[v + 24:v + 30], fbuf[v + 30:v + 36], fbuf[v + 36:v + 42],
                 fbuf[v + 42:v + 48], fbuf[v + 48:v + 54], fbuf[o:o + nq], fbuf[o + nq:o + nq + 3],
                 fbuf[o + nq + 3:o + 2 * nq + 3])
@@ -170,18 +185,24 @@ def _fill(Y, Tout, iout, last, out_t, t0, h, t_end, tab, sw):
 
 
 @kernel
-def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, budget):
+def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, cbuf, budget):
     """Integrate one segment of the control ``cp`` with the tableau ``tab`` under the controller ``ctl``, for at
     most ``budget`` right-hand-side evaluations per call (then STATUS_PAUSED: call again to go on).
 
     ``ev``: the EventSpec; ``blk``, ``floor``: block starts and floors of the error norm; ``y0``: the segment's start;
     ``D``: warm start of the strain rate (updated to the last one); ``out_t``: output times from the segment start
-    (the last is its end). Y[k], Tout[k] receive the output states and times. ``fbuf``, ``ibuf``: the buffers of
-    :func:`buffer_sizes`, zeros on the first call, carrying the segment from one call to the next. Returns the fields
-    of a :data:`LoopOutcome` (the counters over the whole segment)."""
+    (the last is its end). Y[k], Tout[k] receive the output states and times. ``fbuf``, ``ibuf``, ``cbuf``: the
+    buffers of :func:`buffer_sizes`, zeros on the first call, carrying the segment from one call to the next.
+    Returns the fields of a :data:`LoopOutcome` (the counters over the whole segment).
+
+    With ``ctl.stiff_check`` > 0 (an explicit tableau whose last two stages are at c = 1) the accepted steps are
+    watched for stiffness (steppers.stiffness_ratio: that many steps in a row held by stability, fewer than
+    STIFF_RESET others between them); once it is found the call returns STATUS_STIFF with the rows so far and the
+    last accepted state and its time in the buffers (as a pause leaves them): the caller goes on from there with a
+    stiff method (gshlab.engine.integrators.auto)."""
     ny = y0.size
     s = tab.b.size
-    loop, y, fy, sw, work = _views(fbuf, ibuf, s, ny, ny - 7, tab.implicit)
+    loop, y, fy, sw, work = _views(fbuf, ibuf, cbuf, s, ny, ny - 7, tab.implicit, tab.kind)
     y_event = np.empty(ny)
     nout = out_t.size
     T_seg = ctl.segment_duration
@@ -212,6 +233,8 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
         else:
             h = T_seg / ctl.fixed_steps
         just_rejected = False
+        stiff_run = 0
+        nonstiff_run = 0
         loop[L_STARTED] = 1.0
         loop[L_STRAIN_FLOOR] = strain_floor
     else:  # resumed where the last call paused
@@ -224,6 +247,8 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
         err_sum = loop[L_ERR]
         last_fail = int(loop[L_FAIL])
         just_rejected = loop[L_JUST_REJECTED] != 0.0
+        stiff_run = int(loop[L_STIFF_RUN])
+        nonstiff_run = int(loop[L_NONSTIFF_RUN])
     evals_limit = work.counters[EVALS] + budget
     while True:
         if steps + rejected >= ctl.max_steps:
@@ -238,6 +263,8 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
             loop[L_ERR] = err_sum
             loop[L_FAIL] = last_fail
             loop[L_JUST_REJECTED] = 1.0 if just_rejected else 0.0
+            loop[L_STIFF_RUN] = stiff_run
+            loop[L_NONSTIFF_RUN] = nonstiff_run
             return _outcome(STATUS_PAUSED, -1, iout, steps, rejected, err_sum, last_fail, work, sw)
         # the last step lands on the segment's end exactly; fixed steps are T_seg/n each
         if adaptive:
@@ -250,6 +277,7 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
         if tab.implicit:
             # Newton to a fraction of the local error target
             sw.implicit[IMP_NTOL] = NEWTON_FRACTION * target if adaptive else FIXED_NEWTON_TOL
+            sw.implicit[IMP_TARGET] = target if adaptive else 0.0
         y1, y_err, st = step(cp, tab, y, fy, h_try, D, sw, work, norm)
         if st == STATUS_OK:
             r = error_norm(y_err, y, y1, norm.blocks, norm.floor)
@@ -300,10 +328,18 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
             return _outcome(_event_status(ev, i_ev), i_ev, iout + 1, steps, rejected, err_sum, last_fail, work, sw)
         err_sum += r
         iout = _fill(Y, Tout, iout, nout - 1, out_t, t, h_try, t_end, tab, sw)
+        if ctl.stiff_check > 0:
+            if stiffness_ratio(tab, sw, y, y1, norm) > STIFF_H_RHO:
+                stiff_run += 1
+                nonstiff_run = 0
+            else:
+                nonstiff_run += 1
+                if nonstiff_run >= STIFF_RESET:
+                    stiff_run = 0
         t = t_end
         for k in range(ny):
             y[k] = y1[k]
-        after_accept(tab, sw)
+        after_accept(tab, sw, to_isotropic < 1.0)
         if tab.fsal:
             for k in range(ny):
                 fy[k] = sw.K[s - 1, k]
@@ -316,6 +352,10 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
             break
         just_rejected = False
         h = h_next
+        if ctl.stiff_check > 0 and stiff_run >= ctl.stiff_check:
+            # stiff: the caller goes on from this accepted state with its stiff method
+            loop[L_T] = t
+            return _outcome(STATUS_STIFF, -1, iout, steps, rejected, err_sum, last_fail, work, sw)
     # the segment's end is the last output row, a real step
     for k in range(ny):
         Y[nout - 1, k] = y[k]

@@ -17,6 +17,7 @@ STATUS_NO_CONVERGENCE = 8  # the control residual could not be reduced to round-
 STATUS_UNROUTED = 9  # the model id has no kernels in gshlab.models.dispatch (an internal error, not bad input)
 STATUS_PAUSED = 10  # a segment kernel used its budget of evaluations for one call: call it again (never reported)
 STATUS_TIME_BUDGET = 11  # the run's wall-time budget (max_seconds) ran out (set in Python, between kernel calls)
+STATUS_STIFF = 12  # an explicit segment kernel found the path stiff: its caller goes on with a stiff method (auto)
 
 STATUS_NAMES = {
     STATUS_OK: "ok", STATUS_STOP: "stop", STATUS_LIMIT: "limit", STATUS_SINGULAR: "control_singular",

@@ -42,6 +42,9 @@ QUICK_CHECKS = (("dopri5", 1e-10),)
 STIFF_QUICK_CHECK = ("sdirk4", 1e-9)  # on stiff scenes dopri5 is held by stability: check with another family
 
 FULL_TOLS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
+#: the engine's fifth-order implicit method (radau5) also runs these: its errors fall below tol by up to ~30×, and
+#: at 1e-11 and 1e-12 they reach the reference's own accuracy (tens of milliseconds at most)
+TIGHT_TOLS = (1e-11, 1e-12)
 QUICK_TOLS = (1e-3, 1e-5, 1e-7, 1e-9)
 QUICK_LOW_ORDER_TOLS = (1e-3, 1e-5, 1e-7)  # order ≤ 2: 1e-9 costs seconds per run
 QUICK_SCIPY_TOLS = (1e-4, 1e-7)
@@ -190,7 +193,8 @@ def _settings(quick: bool, integ) -> list[tuple[float, int | None]]:
         return [(t, None) for t in QUICK_SCIPY_TOLS]
     if quick:
         return [(t, None) for t in (QUICK_LOW_ORDER_TOLS if integ.order <= 2 else QUICK_TOLS)]
-    return [(t, None) for t in FULL_TOLS]
+    tight = integ.implicit and integ.order >= 5 and not integ.name.startswith("scipy-")
+    return [(t, None) for t in FULL_TOLS + (TIGHT_TOLS if tight else ())]
 
 
 def _with_steps(path, total_steps: int | None):

@@ -399,7 +399,11 @@ class _Problem:
         try:
             with contextlib.redirect_stderr(io.StringIO()), \
                     (contextlib.nullcontext() if audit else audit_disabled()):
-                run = t.kind.lab_run(dict(t.args, params=self.params(x)), t.source, self.command)
+                # one integrator for the whole fit unless one is asked for: auto's switch to radau5 where a trial
+                # turns out stiff would make neighbouring trials differ by ~tol, which the finite-difference
+                # Jacobian reads
+                run = t.kind.lab_run({"integrator": "dopri5", **t.args, "params": self.params(x)}, t.source,
+                                     self.command)
         except InputError as e:
             self._refuse(k, e)
             return None, False

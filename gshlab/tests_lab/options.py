@@ -398,9 +398,9 @@ def _materials() -> tuple:
 
 
 def _integrators() -> tuple:
-    from ..engine.integrators import registry
+    from ..engine.integrators import names
 
-    return tuple(registry())
+    return tuple(names())
 
 
 MODEL = Option("model", "models", None, "model(s): gsh, vw, kolymbas (elastic, hypoelastic: references); "
@@ -425,8 +425,8 @@ E0 = Option("e0", "float", None, "start void ratio (default: the material's)", u
             high=10.0)
 
 TOL = Option("tol", "float", 1e-5, "target relative accuracy of the stress path", unit="-", low=1e-14, high=0.1)
-INTEGRATOR = Option("integrator", "str", "dopri5", "integrator (gshlab integrators)", metavar="NAME",
-                    known=_integrators)
+INTEGRATOR = Option("integrator", "str", "auto", "integrator (gshlab integrators); auto: dopri5, and radau5 where "
+                    "the path turns out stiff", metavar="NAME", known=_integrators)
 MAX_STEPS = Option("max_steps", "int", 200_000, "steps allowed per segment before the run is declared failed",
                    low=1, high=MAX_STEPS_CAP)
 POINTS = Option("points", "int", 100, "output points per segment", low=1, high=MAX_POINTS)

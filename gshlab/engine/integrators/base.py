@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..status import STATUS_PAUSED, STATUS_TIME_BUDGET
+from ..status import STATUS_PAUSED, STATUS_STIFF, STATUS_TIME_BUDGET
 
 
 @dataclass
@@ -55,6 +55,7 @@ class SegmentOutcome:
     last_fail: int = 0  # status of the last failed rhs evaluation (why a step was rejected for failure)
     jacobians: int = 0  # implicit methods: Jacobians evaluated (their rhs evaluations are in rhs_evals)
     factorizations: int = 0  # implicit methods: LU factorisations of the iteration matrix
+    switched: float = -1.0  # --integrator auto: when (from the segment's start) it went on with the stiff method
 
 
 MAX_DEFAULT_STEPS = 100_000  # fixed-step methods: cap of the steps derived from tol (give steps= to go further)
@@ -88,6 +89,12 @@ class Integrator:
         import its libraries — so that the timed integration does not pay for it (the driver books the time
         separately). Cheap once done."""
 
+    def estimate_tolerance(self, tol: float) -> float:
+        """The tolerance the step-size controller holds the method's local error estimates to, for a target
+        relative accuracy ``tol`` of the path: tol itself, unless the estimate belongs to a solution of much lower
+        order than the one propagated (gshlab.engine.integrators.radau5)."""
+        return tol
+
     def default_steps(self, tol: float) -> int:
         """Fixed-step methods: steps per segment when none are given, from the order (DEFAULT_STEPS_FACTOR); the
         output points do not enter (rows come from the continuous extension)."""
@@ -96,7 +103,10 @@ class Integrator:
 
 class RungeKutta(Integrator):
     """A Runge-Kutta pair given by its Butcher tableau with an embedded estimate, run by the compiled segment loop.
-    First-same-as-last is detected from the tableau; subclasses check its shape."""
+    First-same-as-last is detected from the tableau; subclasses check its shape and say which stepper runs them
+    (``kind``: gshlab.engine.steppers.KIND_*) with what constants (:meth:`kernel_constants`)."""
+
+    kind = 0  # KIND_EXPLICIT
 
     step_budget = True
 
@@ -129,6 +139,10 @@ class RungeKutta(Integrator):
     def check_tableau(self) -> None:
         raise NotImplementedError
 
+    def kernel_constants(self) -> np.ndarray:
+        """The constants of the method's stepper beyond the tableau (Tableau.collocation; none: one zero)."""
+        return np.zeros(1)
+
     @property
     def tableau(self):
         """The method as the kernels see it (gshlab.engine.steppers.Tableau; made on first use: the kernel modules
@@ -136,25 +150,29 @@ class RungeKutta(Integrator):
         if self._tableau is None:
             from ..steppers import Tableau
 
-            self._tableau = Tableau(self.A, self.b, self.b_hat, self.implicit, self.fsal, self.dense)
+            self._tableau = Tableau(self.A, self.b, self.b_hat, self.implicit, self.fsal, self.dense, self.kind,
+                                    self.kernel_constants())
         return self._tableau
 
-    def _kernel_args(self, problem, y0, out_t, tol, total_duration, steps, D, Y, T) -> tuple:
+    def _kernel_args(self, problem, y0, out_t, tol, total_duration, steps, D, Y, T, stiff_steps=0) -> tuple:
         """The arguments of gshlab.engine.segment.rk_segment; D (the strain-rate warm start), Y and T (output rows
-        and times) are the caller's. The buffers that carry the segment from one call to the next are made here."""
+        and times) are the caller's. The buffers that carry the segment from one call to the next are made here.
+        ``stiff_steps``: watch the steps for stiffness, that many in a row held by stability (0: do not)."""
         from ..controller import make_controller
         from ..segment import EVALS_PER_CALL, buffer_sizes
 
         out_t = np.ascontiguousarray(out_t, float)
         y0 = np.ascontiguousarray(y0, float)
-        ctl = make_controller(self, tol, total_duration, out_t[-1], 0 if self.adaptive else steps, problem.max_steps)
+        ctl = make_controller(self, tol, total_duration, out_t[-1], 0 if self.adaptive else steps, problem.max_steps,
+                              stiff_check=stiff_steps)
         tab = self.tableau
         key = (tab.b.size, y0.size, tab.implicit)
         sizes = self._sizes.get(key)
         if sizes is None:
-            sizes = self._sizes[key] = buffer_sizes(*key[:2], y0.size - 7, key[2])
+            sizes = self._sizes[key] = buffer_sizes(*key[:2], y0.size - 7, key[2], self.kind)
         return (problem.control, problem.events, tab, ctl, problem.blk, problem.floor, y0, D, out_t, Y, T,
-                np.zeros(sizes[0]), np.zeros(sizes[1], dtype=np.int64), EVALS_PER_CALL)
+                np.zeros(sizes[0]), np.zeros(sizes[1], dtype=np.int64), np.zeros(sizes[2], dtype=np.complex128),
+                EVALS_PER_CALL)
 
     @staticmethod
     def _buffers(out_t, y0, D0):
@@ -171,15 +189,22 @@ class RungeKutta(Integrator):
             D, Y, T = self._buffers(out_t, y0, D0)
             compile_for(rk_segment, self._kernel_args(problem, y0, out_t, tol, total_duration, steps, D, Y, T))
 
-    def integrate_segment(self, problem, y0, out_t, tol, total_duration, steps, D0):
+    def integrate_segment(self, problem, y0, out_t, tol, total_duration, steps, D0, stiff=None, stiff_steps=0):
         """The segment in bounded kernel calls (gshlab.engine.segment: a signal is acted on between them); past the
-        problem's deadline, the rows so far and the last accepted state, with STATUS_TIME_BUDGET."""
+        problem's deadline, the rows so far and the last accepted state, with STATUS_TIME_BUDGET. With ``stiff``
+        (auto): where ``stiff_steps`` steps in a row are held by stability the rest of the segment, from the last
+        accepted state, with that method (``switched``: when)."""
         from ..segment import L_T, Y_AT, LoopOutcome, rk_segment
 
         D, Y, T = self._buffers(out_t, y0, D0)
-        args = self._kernel_args(problem, y0, out_t, tol, total_duration, steps, D, Y, T)
+        args = self._kernel_args(problem, y0, out_t, tol, total_duration, steps, D, Y, T,
+                                 stiff_steps if stiff is not None else 0)
         while True:
             out = LoopOutcome(*rk_segment(*args))
+            if out.status == STATUS_STIFF:
+                fbuf = args[11]
+                return self._go_on_stiff(out, Y, T, fbuf[Y_AT:Y_AT + len(y0)].copy(), float(fbuf[L_T]), stiff,
+                                         problem, np.asarray(out_t, float), tol, total_duration, steps, D)
             if out.status != STATUS_PAUSED:
                 n_out, status = out.n_out, out.status
                 break
@@ -194,6 +219,22 @@ class RungeKutta(Integrator):
                               control_iterations=int(out.control_iterations),
                               control_residual=float(out.control_residual), D=D, last_fail=int(out.last_fail),
                               jacobians=int(out.jacobians), factorizations=int(out.factorizations))
+
+    @staticmethod
+    def _go_on_stiff(out, Y, T, y_s, t_s, stiff, problem, out_t, tol, total_duration, steps, D) -> SegmentOutcome:
+        """The rows ``out.n_out`` so far, then the rest of the segment from y_s at t_s with the stiff method (its
+        output times shifted to start there): one outcome, its counters summed."""
+        n = out.n_out
+        rest = stiff.integrate_segment(problem, y_s, out_t[n:] - t_s, tol, total_duration, steps, D)
+        return SegmentOutcome(t=np.concatenate([T[:n], rest.t + t_s]), y=np.concatenate([Y[:n], rest.y]),
+                              status=rest.status, event=rest.event, steps=int(out.steps) + rest.steps,
+                              rejected=int(out.rejected) + rest.rejected,
+                              rhs_evals=int(out.rhs_evals) + rest.rhs_evals,
+                              error_estimate=float(out.error_sum) + rest.error_estimate,
+                              control_iterations=max(int(out.control_iterations), rest.control_iterations),
+                              control_residual=max(float(out.control_residual), rest.control_residual), D=rest.D,
+                              last_fail=rest.last_fail, jacobians=rest.jacobians, factorizations=rest.factorizations,
+                              switched=t_s)
 
 
 def _emit_last(Y, T, n_out: int, y, t: float) -> int:
@@ -224,6 +265,7 @@ class ImplicitRK(RungeKutta):
     """
 
     implicit = True
+    kind = 1  # KIND_SDIRK
 
     def check_tableau(self) -> None:
         assert np.allclose(np.tril(self.A), self.A), "SDIRK tableau must be lower triangular"
