@@ -10,15 +10,25 @@ the same numbers bit for bit (a hash of the long table) and prints time and runs
 compiled (or loaded from the cache) before the clock starts, so the times are those of a warm installation.
 The lab's post-run audit of left-out effects is off (``--no-audit`` of ``gshlab sweep``: the curves are the same);
 ``--audit`` measures with it.
+
+Against another checkout (the throughput of this one as a ratio, measured in the same minutes):
+
+    python benchmarks/sweep_bench.py --points 2000 --modes serial --audit --against /tmp/base --repeat 5
+
+runs the sweep alternately with this tree's gshlab and the one at ``--against`` (each a fresh process, this script
+with PYTHONPATH set to the tree), ``--repeat`` times each, and prints the median throughput of both, their ratio and
+whether both produced the same table (its hash).
 """
 from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import platform
 import sys
 import time
+from pathlib import Path
 
 # timed: the compiled kernels (a cold cache compiles before the clock starts; GSHLAB_JIT=0 times the interpreted ones)
 os.environ.setdefault("GSHLAB_JIT", "1")
@@ -43,7 +53,12 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="serial,local,dask", help="comma-separated: serial, local, dask")
     ap.add_argument("--batch", type=int, default=None, help="points per task (default: automatic)")
     ap.add_argument("--audit", action="store_true", help="keep the lab's post-run audit of left-out effects")
+    ap.add_argument("--against", default=None, metavar="DIR", help="another checkout: A/B throughput ratio")
+    ap.add_argument("--repeat", type=int, default=5, help="with --against: runs of each tree (medians)")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # one result line per mode (for --against)
     args = ap.parse_args(argv)
+    if args.against:
+        return against(args)
 
     import numpy as np
 
@@ -78,18 +93,60 @@ def main(argv=None) -> int:
             kw.update(jobs=jobs, scheduler="local")
         else:
             ap.error(f"unknown mode {mode!r}")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = gshlab.sweep("triaxial", **kw)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         m = res.metadata
         bad = m["status"]["failed"] + m["status"]["error"]
         hashes[mode] = table_hash(res.frame)
         print(f"{mode:>8} {m['where']:>22} {m['batch_size']:>6} {wall:9.2f} {m['runs'] / wall:9.1f} "
               f"{m['task_seconds']:9.2f}  "
               f"{hashes[mode]}{f'  ({bad} runs failed)' if bad else ''}")
+        if args.json:
+            print("RESULT " + json.dumps({"mode": mode, "runs": m["runs"], "seconds": wall, "cpu": cpu,
+                                          "hash": hashes[mode]}))
         del res
     same = len(set(hashes.values())) <= 1
     print("identical tables in every mode: " + ("yes" if same else "NO"))
+    return 0 if same else 1
+
+
+def against(args) -> int:
+    """Alternate runs of this tree's gshlab and the one at ``args.against`` (module docstring)."""
+    import statistics
+    import subprocess
+
+    here = Path(__file__).resolve().parents[1]
+    trees = {"this": here, "against": Path(args.against).resolve()}
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--points", str(args.points), "--modes", args.modes,
+           "--json"] + (["--audit"] if args.audit else []) + (["--jobs", str(args.jobs)] if args.jobs else []) + \
+          (["--batch", str(args.batch)] if args.batch else [])
+    rates: dict = {}
+    cpu_rates: dict = {}  # runs per CPU second of this process (serial mode: less sensitive to a loaded machine)
+    hashes: dict = {}
+    for k in range(args.repeat):
+        for name, tree in trees.items():
+            env = dict(os.environ, PYTHONPATH=str(tree))
+            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+            for line in out.splitlines():
+                if line.startswith("RESULT "):
+                    r = json.loads(line[7:])
+                    rates.setdefault((name, r["mode"]), []).append(r["runs"] / r["seconds"])
+                    cpu_rates.setdefault((name, r["mode"]), []).append(r["runs"] / r["cpu"])
+                    hashes.setdefault((name, r["mode"]), set()).add(r["hash"])
+            print(f"run {k + 1}/{args.repeat} {name:>8}: " + ", ".join(
+                f"{m} {v[-1]:.0f} runs/s" for (n, m), v in rates.items() if n == name), flush=True)
+    print(f"{args.points} points, audit {'on' if args.audit else 'off'}; medians of {args.repeat} alternating runs "
+          f"(this: {trees['this']}, against: {trees['against']})")
+    same = True
+    for mode in dict.fromkeys(m for _, m in rates):
+        a, b = statistics.median(rates["this", mode]), statistics.median(rates["against", mode])
+        equal = hashes["this", mode] == hashes["against", mode] and len(hashes["this", mode]) == 1
+        same &= equal
+        ca, cb = statistics.median(cpu_rates["this", mode]), statistics.median(cpu_rates["against", mode])
+        print(f"{mode:>8}: this {a:8.1f} runs/s, against {b:8.1f} runs/s, ratio {a / b:5.2f} (per CPU second of "
+              f"the sweep's process: {ca:.1f} against {cb:.1f}, ratio {ca / cb:.2f}); tables "
+              + ("identical" if equal else "DIFFERENT"))
     return 0 if same else 1
 
 

@@ -107,7 +107,9 @@ class Batch:
 @dataclass
 class PointOutcome:
     index: int
-    frame: object = None  # pandas DataFrame of the point (all models), None for an error
+    #: the point's table (all models) as columns, name -> array in the table's order (tables are made once per
+    #: batch, by :func:`pack`); None for an error
+    columns: dict | None = None
     summary: list = field(default_factory=list)  # one dict per model
     errors: list = field(default_factory=list)  # dicts: model, status, reason, message
     cycles: object = None  # per-cycle metrics (cyclic)
@@ -138,8 +140,24 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
         df.insert(0, "point", np.repeat(np.array([i for i, _ in pairs], dtype=np.int64), [len(f) for _, f in pairs]))
         return df
 
+    def joined_columns(pairs):
+        """The points' tables as one DataFrame: their columns concatenated (every point has the same columns in
+        the same order: the usual case), else through pandas' concat of the points' DataFrames (the union of the
+        columns, NaN where a point has none: as ever)."""
+        pairs = [(i, c) for i, c in pairs if c is not None and len(c["model"])]
+        if not pairs:
+            return None
+        names = list(pairs[0][1])
+        if any(list(c) != names for _, c in pairs[1:]):
+            return joined([(i, pd.DataFrame(c)) for i, c in pairs])
+        rows = [len(c["model"]) for _, c in pairs]
+        data = {"point": np.repeat(np.array([i for i, _ in pairs], dtype=np.int64), rows)}
+        for name in names:
+            data[name] = np.concatenate([c[name] for _, c in pairs])
+        return pd.DataFrame(data)
+
     return Packed(first=outcomes[0].index if outcomes else 0,
-                  frame=joined([(o.index, o.frame) for o in outcomes]),
+                  frame=joined_columns([(o.index, o.columns) for o in outcomes]),
                   summary=[dict(row, point=o.index) for o in outcomes for row in o.summary],
                   errors=[dict(row, point=o.index) for o in outcomes for row in o.errors],
                   cycles=joined([(o.index, o.cycles) for o in outcomes]), seconds=seconds)
@@ -153,12 +171,17 @@ def _test(name: str):
 
 def run_batch(batch: Batch) -> dict:
     """Run the points of one batch (in whatever process this is); never raises for a point."""
+    from ..tests_lab.common import reusing_built
+
     t0 = time.perf_counter()
-    outcomes = [run_point(batch, index, values) for index, values in batch.points]
+    with reusing_built():
+        outcomes = [run_point(batch, index, values) for index, values in batch.points]
     return {"env": worker_environment(), "packed": pack(outcomes, time.perf_counter() - t0)}
 
 
 def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
+    import numpy as np
+
     from .. import jit
     from ..tests_lab.common import audit_disabled
 
@@ -171,7 +194,7 @@ def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
         with jit.messages_to(sys.stderr), contextlib.redirect_stderr(io.StringIO()), \
                 (contextlib.nullcontext() if batch.audit else audit_disabled()):
             run = test.lab_run(args, batch.source, batch.command or f"gshlab sweep {test.name}")
-        frame = run.frame()
+        table = run.columns() if hasattr(run, "columns") else {c: v.to_numpy() for c, v in run.frame().items()}
     except InputError as e:
         out.errors.append({"model": _models_text(args), "status": STATUS_ERROR, "reason": "bad_input",
                            "message": " ".join(str(e).split())})
@@ -185,10 +208,13 @@ def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
         status[name] = (STATUS_LIMIT if s.kind == "limit" else STATUS_FAILED, s.reason, s.message)
         if s.kind != "limit":
             out.errors.append({"model": name, "status": STATUS_FAILED, "reason": s.reason, "message": s.message})
-    models = frame["model"].to_numpy()
-    frame["status"] = [status.get(m, (STATUS_OK,))[0] for m in models]
-    out.frame = frame
-    columns = {c: frame[c].to_numpy() for c in frame.columns if c not in ("model", "status")}
+    models = table["model"]
+    columns = {c: v for c, v in table.items() if c != "model"}
+    status_column = np.full(len(models), STATUS_OK, dtype=object)
+    for name, (st, _, _) in status.items():
+        status_column[models == name] = st
+    table["status"] = status_column
+    out.columns = table
     for r in run.results:
         name = r.model.label
         st, reason, _ = status.get(name, (STATUS_OK, "", ""))
@@ -202,7 +228,9 @@ def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
         row["warnings"] = " | ".join(getattr(r, "warnings", ()))
         out.summary.append(row)
     if "table" in test.tables:
-        out.cycles = test.tables["table"][1](frame, run)
+        import pandas as pd
+
+        out.cycles = test.tables["table"][1](pd.DataFrame(table), run)
     return out
 
 
@@ -295,14 +323,17 @@ def _accept(result: dict, batch: Batch, mine: dict) -> Packed:
 
 
 def execute_in_process(batches, progress) -> tuple[list, list]:
+    from ..tests_lab.common import reusing_built
+
     packs = []
-    for b in batches:
-        outcomes = []
-        t0 = time.perf_counter()
-        for index, values in b.points:
-            outcomes.append(run_point(b, index, values))
-            progress.update(1)
-        packs.append(pack(outcomes, time.perf_counter() - t0))
+    with reusing_built():
+        for b in batches:
+            outcomes = []
+            t0 = time.perf_counter()
+            for index, values in b.points:
+                outcomes.append(run_point(b, index, values))
+                progress.update(1)
+            packs.append(pack(outcomes, time.perf_counter() - t0))
     return packs, [worker_environment()]
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -95,6 +96,68 @@ def model_specs(model, igs: bool = False) -> list[ModelSpec]:
         specs = [ModelSpec(s.label, s.name, s.extra + ("igs",)) if s.has_effect("igs") and "igs" not in s.extra
                  else s for s in specs]
     return specs
+
+
+# ---------------------------------------------------------------------------------------------- reuse
+class _Built:
+    """What lab runs built, by the values they built it from; the least recently used dropped beyond ``kept``;
+    behind a lock (a sweep may run its points in threads)."""
+
+    def __init__(self, kept: int):
+        self.kept = kept
+        self.items: dict = {}
+        self.lock = threading.Lock()
+
+    def get(self, key, make):
+        with self.lock:
+            value = self.items.pop(key, None)
+        if value is None:
+            value = make()
+        with self.lock:
+            self.items[key] = value
+            while len(self.items) > self.kept:
+                del self.items[next(iter(self.items))]
+        return value
+
+
+#: a process's models and paths of sweep points (a sweep's keys often repeat a parameter set over other keys: every
+#: p0 of a grid with each of 100 random samples of hs)
+_PROCESS_BUILT = _Built(kept=256)
+_REUSE: contextvars.ContextVar = contextvars.ContextVar("gshlab_reuse_built", default=None)
+
+
+@contextlib.contextmanager
+def reusing_built():
+    """Inside this block lab runs take the models and paths an earlier run in this process built from the same
+    option values instead of building them again (a sweep's points): what they compute is the same to the last
+    digit — a run changes neither its models nor its path — for less Python per run."""
+    token = _REUSE.set(_PROCESS_BUILT)
+    try:
+        yield
+    finally:
+        _REUSE.reset(token)
+
+
+def built(key, make):
+    """``make()``, or inside :func:`reusing_built` what it made for an equal ``key`` before (a key that cannot be
+    hashed is made afresh)."""
+    memo = _REUSE.get()
+    if memo is None:
+        return make()
+    try:
+        hash(key)
+    except TypeError:
+        return make()
+    return memo.get(key, make)
+
+
+def _frozen(x):
+    """A hashable form of an option value (nested dicts and lists as tuples, in their order)."""
+    if isinstance(x, dict):
+        return tuple((k, _frozen(v)) for k, v in x.items())
+    if isinstance(x, (list, tuple)):
+        return tuple(_frozen(v) for v in x)
+    return x
 
 
 # ---------------------------------------------------------------------------------------------- effects
@@ -273,7 +336,14 @@ def check_h0(values: dict, specs: list[ModelSpec]) -> None:
 
 def build_models(values: dict, scene: str | None) -> tuple[list[Model], str]:
     """The models of a run from the checked option values (model, material, params, igs, effects), each with its
-    ``material``; and the material of the run's start (see :func:`resolve_materials`)."""
+    ``material``; and the material of the run's start (see :func:`resolve_materials`). Inside :func:`reusing_built`
+    the models an earlier run built from the same values."""
+    key = ("models", values["model"], bool(values.get("igs")), values.get("effects"), _frozen(values.get("params")),
+           values.get("material"), scene, values.get("h0") is not None)
+    return built(key, lambda: _build_models(values, scene))
+
+
+def _build_models(values: dict, scene: str | None) -> tuple[list[Model], str]:
     specs = model_specs(values["model"], bool(values.get("igs")))
     names = [s.label for s in specs]
     choice = EffectChoice.parse(values.get("effects"))
@@ -352,6 +422,22 @@ class LabRun:
         """The columns every model's table has, in the first one's order."""
         parts = self._columns()
         return [c for c in parts[0] if all(c in p for p in parts[1:])] if parts else []
+
+    def columns(self) -> dict:
+        """The columns of :meth:`frame` as arrays (name -> array, in its order; ``model`` and ``material`` one entry
+        per row), joined without pandas: what a sweep point keeps (its table is made once per batch)."""
+        parts = self._columns()
+        if not parts:
+            return {}
+        rows = [len(r.t) for r in self.results]
+
+        def column(part, name, n):
+            v = part[name]
+            return np.full(n, v, dtype=object) if np.ndim(v) == 0 else v
+
+        if len(parts) == 1:
+            return {c: column(parts[0], c, rows[0]) for c in parts[0]}
+        return {c: np.concatenate([column(p, c, n) for p, n in zip(parts, rows)]) for c in self._shared()}
 
     def columns_left_out(self) -> list[str]:
         parts = self._columns()

@@ -68,10 +68,11 @@ def _check(values: dict) -> None:
 
 
 def _run(values: dict, command: str, refine_small: bool = False):
-    from .common import pore_pressure, run_lab
+    from .common import built, pore_pressure, run_lab
 
-    path = triaxial_path(values["drained"], values["compression"], values["axial_strain"], values["constant_p"],
-                         values["points"], values["rate"], refine_small)
+    args = (values["drained"], values["compression"], values["axial_strain"], values["constant_p"], values["points"],
+            values["rate"], refine_small)
+    path = built(("triaxial_path", *args), lambda: triaxial_path(*args))
     return run_lab(values, lambda m: path, command=command, scene=scene_of(values),
                    extra=None if values["drained"] else pore_pressure)
 
