@@ -819,6 +819,17 @@ def linear_contribution(t, eps, sig, V):
     return math.sqrt(big / top) if top > 0.0 else 0.0
 
 
+def direct_contribution(res, n: int, V) -> float:
+    """:func:`linear_contribution` over the first ``n`` rows of ``res`` (V: the effect's linear map); loading its
+    kernel is the process's first-use cost (``compile_seconds``), not the audit's."""
+    args = (res.t[:n], res.strain[:n], res.stress[:n], V)
+    if not is_compiled(linear_contribution):
+        tic = time.perf_counter()
+        compile_for(linear_contribution, args)
+        res.stats.compile_seconds += time.perf_counter() - tic
+    return float(linear_contribution(*args))
+
+
 class AuditPlans(NamedTuple):
     """What auditing a run of a model needs that depends on the model alone (its kind, label, parameters and
     effects) and on whether the path turns it (:func:`audit_plans`)."""

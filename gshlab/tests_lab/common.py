@@ -739,9 +739,9 @@ def _direct_contribution(res, n: int, stress_of_rates) -> float:
     rate of the row interval that ends at row k (the start row takes the first interval's: the same maximum);
     ``stress_of_rates`` a function of rows of D or a linear map (gshlab.models.base.AuditPlan)."""
     if isinstance(stress_of_rates, np.ndarray):
-        from ..engine.audit import linear_contribution
+        from ..engine.audit import direct_contribution
 
-        return float(linear_contribution(res.t[:n], res.strain[:n], res.stress[:n], stress_of_rates))
+        return direct_contribution(res, n, stress_of_rates)
     t, eps = res.t[:n], res.strain[:n]
     dt = t[1:] - t[:-1]
     dt[dt <= 0.0] = np.inf
