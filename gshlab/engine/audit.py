@@ -839,6 +839,9 @@ class AuditPlans(NamedTuple):
     direct: dict  #: effect -> the stress it adds at rows of strain rates (not fed back)
     twins: tuple  #: (effect, AuditPlan) pairs whose difference :func:`perturbations` propagates
     kernel: tuple  #: the twins' arguments of :func:`perturbations` (flags_on .. nz, za, zb, fb, blk, declared, nlim)
+    #: the twins' start states q0 (None for one that refuses it) by start: a sweep or a repeated run asks for the
+    #: same start again (a twin's initial_state inverts its stress law: tens of µs)
+    starts: dict
 
 
 _PLANS = ModelCache("_audit_plans")
@@ -877,7 +880,7 @@ def _make_plans(model, spin: bool) -> AuditPlans:
     kernel_args = (np.array([p.twin.flags for _, p in twins], dtype=np.int64),
                    np.array([p.twin.piecewise for _, p in twins], dtype=np.bool_), zidx, nz, za, zb, fb, blk, declared,
                    max(1, len(model.limits), *(len(p.twin.limits) for _, p in twins)))
-    return AuditPlans(off, exact, direct, tuple(twins), kernel_args)
+    return AuditPlans(off, exact, direct, tuple(twins), kernel_args, {})
 
 
 def relative_contributions(res, n: int, plans: AuditPlans, stats=None, rows=None) -> dict:
@@ -892,9 +895,8 @@ def relative_contributions(res, n: int, plans: AuditPlans, stats=None, rows=None
         if plan.start_as_run:
             starts.append(res.y[0])
         else:
-            try:
-                q0 = plan.twin.initial_state(np.asarray(res.start.sigma, float), res.start.e0, **res.start.options)
-            except InputError:
+            q0 = _twin_start(plans, j, plan.twin, res.start)
+            if q0 is None:
                 continue
             starts.append(np.concatenate([res.y[0, :7], q0]))
         keep.append(j)
@@ -919,6 +921,28 @@ def relative_contributions(res, n: int, plans: AuditPlans, stats=None, rows=None
     if rows is not None:
         rows.update({eff: int(upto[j]) for j, (eff, _) in enumerate(twins) if upto[j] < n})
     return {eff: float(est[j]) for j, (eff, _) in enumerate(twins)}
+
+
+def _twin_start(plans: AuditPlans, j: int, twin, start):
+    """q0 of twin ``j`` at ``start`` (None where it refuses it), made once per start (AuditPlans.starts)."""
+    sigma = np.asarray(start.sigma, float)
+    try:
+        key = (j, tuple(sigma), float(start.e0),
+               tuple((k, tuple(np.ravel(v)) if hasattr(v, "__len__") else v) for k, v in sorted(start.options.items())))
+        hash(key)
+    except TypeError:
+        key = None
+    if key is not None and key in plans.starts:
+        return plans.starts[key]
+    try:
+        q0 = twin.initial_state(sigma, start.e0, **start.options)
+    except InputError:
+        q0 = None
+    if key is not None:
+        if len(plans.starts) >= 256:
+            plans.starts.clear()
+        plans.starts[key] = q0
+    return q0
 
 
 def _blocks(model, q_fb) -> tuple:
