@@ -41,6 +41,30 @@ def summary(df) -> str:
     return "\n".join(lines)
 
 
+def stiff_summary(df) -> str:
+    """The stiff scenes against scipy's implicit methods (gshlab.studies.bench.against_baselines): for each run of
+    scipy-LSODA and scipy-Radau, the cheapest engine run reaching its error, and the ratio of their CPU times."""
+    import pandas as pd
+
+    from gshlab.studies.bench import against_baselines
+
+    rows = pd.DataFrame(against_baselines(df[df.scene.str.startswith("stiff")]))
+    if rows.empty:
+        return ""
+    lines = ["### The stiff scenes against scipy's implicit methods", "",
+             "| scene | baseline | tol | error | CPU ms | cheapest engine run reaching it | error | CPU ms | ratio |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for _, r in rows.iterrows():
+        eng = "none" if r.engine is None else f"{r.engine} tol {r.engine_tol:.0e}"
+        lines.append(f"| {r.scene} | {r.baseline} | {r.tol:.0e} | {r.error:.1e} | {r.seconds * 1e3:.1f} | {eng} | "
+                     f"{r.engine_error:.1e} | {r.engine_seconds * 1e3:.2f} | {r.ratio:.1f} |")
+    for (scene, base), g in rows.groupby(["scene", "baseline"], sort=False):
+        lines.append(f"\n{scene}: at every error level {base} reaches, an engine run reaches it "
+                     f"{g.ratio.min():.1f}–{g.ratio.max():.1f}× cheaper" if g.engine.notna().all() else
+                     f"\n{scene}: {base} reaches errors no engine run reaches")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE / "results"))
@@ -60,7 +84,7 @@ def main(argv=None):
     fig.savefig(out / "work_precision.png", dpi=75, bbox_inches="tight")  # small enough for the repository
     if args.full_png:
         save(fig, out / "work_precision_full.png")
-    text = summary(df)
+    text = summary(df) + "\n" + stiff_summary(df)
     (out / "work_precision_summary.md").write_text(text + "\n")
     print(text)
     print(f"{len(df)} runs in {time.perf_counter() - t0:.0f} s", file=sys.stderr)

@@ -464,6 +464,15 @@ def main(argv=None) -> int:
                                str(out / "work_precision.png"), "--csv", str(out / "work_precision.csv")]).returncode
         print(f"work_precision.png (gshlab bench --quick)  ({time.perf_counter() - t0:.1f} s)" if code == 0 else
               "work_precision.png skipped (gshlab bench not available)")
+        if code == 0:  # the numbers the README's caption of the diagram quotes
+            import pandas as pd
+
+            from gshlab.studies.bench import against_baselines
+
+            rows = pd.DataFrame(against_baselines(pd.read_csv(out / "work_precision.csv")))
+            for (scene, base), g in rows[rows.scene.str.startswith("stiff")].groupby(["scene", "baseline"]):
+                print(f"  {scene}: at every error {base} reaches, the cheapest engine run reaching it is "
+                      f"{g.ratio.min():.0f}–{g.ratio.max():.0f}× cheaper ({', '.join(sorted(set(g.engine)))})")
     readme = (ROOT / "README.md").read_text()
     if args.readme:
         readme = write_readme(captions, readme)

@@ -16,8 +16,8 @@ SPEC_COLUMNS = ["scene", "model", "integrator", "tol", "steps", "rhs_evals", "se
 @pytest.fixture(scope="module")
 def table():
     # every run kept (no time budget), so the table does not depend on the speed of the machine or the JIT mode
-    return run_bench(quick=True, scenes=["triaxial", "stiff"], integrators=["dopri5", "sdirk4", "rk4", "scipy-Radau"],
-                     budget=math.inf)
+    return run_bench(quick=True, scenes=["triaxial", "stiff"],
+                     integrators=["dopri5", "sdirk4", "radau5", "rk4", "scipy-Radau"], budget=math.inf)
 
 
 def test_table_has_the_spec_columns_and_no_nan(table):
@@ -53,7 +53,7 @@ def test_adaptive_integrators_reach_1e8(table):
 def test_error_estimate_tracks_true_error_on_the_bench_scenes(table):
     # the engine's own adaptive methods: the summed local estimate is no less than a tenth of the true error (it
     # may be pessimistic, most on the stiff scene, where damped errors are counted as they are made) ...
-    own = table[(table.status == "ok") & (table.integrator.isin(["dopri5", "sdirk4"]))]
+    own = table[(table.status == "ok") & (table.integrator.isin(["dopri5", "sdirk4", "radau5"]))]
     for _, row in own.iterrows():
         floor = 10 * row["reference_check"]
         assert row["error"] <= max(10.0 * row["error_estimate"], floor), row.to_dict()
@@ -85,6 +85,22 @@ def test_stiff_scene_explicit_methods_pay_for_stability_and_implicit_ones_win(ta
     dtight = dop[dop.tol == tight["tol"]].iloc[0]
     assert tight["rhs_evals"] < dtight["rhs_evals"]
     assert tight["error"] <= max(dtight["error"], 10 * tight["reference_check"], 1e-12)
+
+
+def test_radau5_reaches_every_error_scipys_radau_reaches_with_fewer_evaluations(table):
+    # the stiff scene: at every error level scipy's Radau IIA reaches (resolved down to ten times the reference's
+    # own), radau5 reaches it with fewer right-hand sides (what its CPU time follows; timings are benchmarks/), and
+    # at its tightest tolerance with a fraction of sdirk4's
+    st = table[(table.scene == "stiff") & (table.status == "ok")]
+    ours = st[st.integrator == "radau5"]
+    assert len(ours) >= 3 and (ours["error"] <= ours["tol"]).all()
+    for _, row in st[st.integrator == "scipy-Radau"].iterrows():
+        level = max(row["error"], 10 * row["reference_check"])
+        reached = ours[ours.error <= level]
+        assert len(reached) and reached["rhs_evals"].min() < row["rhs_evals"], row.to_dict()
+    sd = st[st.integrator == "sdirk4"].sort_values("tol").iloc[0]
+    rad = ours.sort_values("tol").iloc[0]
+    assert rad["error"] <= max(sd["error"], 10 * rad["reference_check"]) and 3 * rad["rhs_evals"] < sd["rhs_evals"]
 
 
 def test_path_error_measures_the_largest_relative_deviation():

@@ -163,3 +163,20 @@ def test_implicit_error_estimate_tracks_true_error_on_the_stiff_model(tau, integ
         err = stress_error(res, m)
         assert err <= tol
         assert err <= 10.0 * res.stats.error_estimate + 1e-13, (tol, err, res.stats.error_estimate)
+
+
+def test_the_lab_default_auto_says_where_it_went_on_with_radau5():
+    # GSH with its dynamic granular temperature (--effects all) is stiff at lab rates: the default integrator finds
+    # dopri5 held by stability and goes on with radau5, and the metadata says so; what was asked stays in options
+    import gshlab
+
+    df = gshlab.triaxial(model="gsh", effects="all", axial_strain=0.01, points=10)
+    meta = df.attrs["gshlab"]
+    run = meta["runs"][0]
+    assert meta["options"]["integrator"] == "auto" and run["integrator"] == "dopri5+radau5"
+    assert run["stiff_from"]["segment"] == 0 and run["stiff_from"]["time"] > 0.0
+    fixed = gshlab.triaxial(model="gsh", effects="all", axial_strain=0.01, points=10, integrator="radau5", tol=1e-7)
+    scale = np.abs(fixed[["sig_a", "sig_r"]].to_numpy()).max()
+    assert np.abs(df[["sig_a", "sig_r"]].to_numpy() - fixed[["sig_a", "sig_r"]].to_numpy()).max() <= 1e-5 * scale
+    with pytest.raises(InputError, match="auto"):
+        gshlab.triaxial(model="vw", integrator="nosuch")

@@ -376,6 +376,30 @@ def _predicted_seconds(integ, last, tol, total) -> float:
     return seconds * (tol0 / tol) ** (1.0 / max(integ.order, 1))
 
 
+def against_baselines(df, baselines=("scipy-LSODA", "scipy-Radau")) -> list[dict]:
+    """For every run of a baseline that reached the end of its scene: the cheapest run of the engine's own
+    integrators whose error is at most the baseline's (errors below the scene's reference check count as that
+    check: they are not resolved), and the baseline's CPU time over it (``ratio``; inf where none reaches it)."""
+    import math
+
+    out = []
+    ok = df[df["status"] == "ok"]
+    for (scene, model), g in ok.groupby(["scene", "model"], sort=False):
+        ref = float(g["reference_check"].max())
+        own = g[~g["integrator"].str.startswith("scipy-")]
+        for _, b in g[g["integrator"].isin(baselines)].iterrows():
+            reached = own[own["error"] <= max(float(b["error"]), ref)]
+            best = reached.loc[reached["seconds"].idxmin()] if len(reached) else None
+            out.append({"scene": scene, "model": model, "baseline": b["integrator"], "tol": float(b["tol"]),
+                        "error": float(b["error"]), "seconds": float(b["seconds"]),
+                        "engine": None if best is None else best["integrator"],
+                        "engine_tol": math.nan if best is None else float(best["tol"]),
+                        "engine_error": math.nan if best is None else float(best["error"]),
+                        "engine_seconds": math.nan if best is None else float(best["seconds"]),
+                        "ratio": math.inf if best is None else float(b["seconds"]) / float(best["seconds"])})
+    return out
+
+
 # ---------------------------------------------------------------------------------------------- figure
 def work_precision_figure(df):
     """Error against CPU time, log–log, one panel per scene, one line per integrator (colour) and model (style); one
