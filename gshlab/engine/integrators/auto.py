@@ -22,6 +22,7 @@ class Auto(Integrator):
 
     name = AUTO
     adaptive = True
+    step_budget = True  # its steps run in the segment loop, which honours Problem.max_steps (gshlab.engine.driver)
     #: accepted steps in a row held by stability that make the path stiff (DOPRI5's warning comes after 15)
     stiff_steps = 15
     description = "dopri5, and radau5 from where dopri5's steps are held by stability (stiff paths)"
