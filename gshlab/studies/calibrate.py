@@ -399,11 +399,7 @@ class _Problem:
         try:
             with contextlib.redirect_stderr(io.StringIO()), \
                     (contextlib.nullcontext() if audit else audit_disabled()):
-                # one integrator for the whole fit unless one is asked for: auto's switch to radau5 where a trial
-                # turns out stiff would make neighbouring trials differ by ~tol, which the finite-difference
-                # Jacobian reads
-                run = t.kind.lab_run({"integrator": "dopri5", **t.args, "params": self.params(x)}, t.source,
-                                     self.command)
+                run = t.kind.lab_run(dict(t.args, params=self.params(x)), t.source, self.command)
         except InputError as e:
             self._refuse(k, e)
             return None, False
@@ -693,6 +689,9 @@ def fit_tests(tests: list[MeasuredTest], model, fit, *, material=None, params=No
         raise InputError("two tests have the same name: give each its own")
 
     model_values = {k: v for k, v in (("model", model), ("material", material), ("params", params)) if v}
+    # one integrator for the whole fit unless a test asks for one: auto's switch to radau5 where a trial turns out
+    # stiff would make neighbouring trials differ by ~tol, which the finite-difference Jacobian reads
+    model_values["integrator"] = "dopri5"
     for t in tests:
         igs = any("igs" in s.extra for s in model_specs(model, t.given.get("igs") is True))
         resolve(t, model_values, igs)
