@@ -63,10 +63,14 @@ def test_gsh_refuses_a_tensile_zero_or_outside_the_cone_start(sigma):
 
 
 def test_stiff_full_tg_gsh_explicit_methods_refine_or_fail_cleanly(cli, tmp_path):
-    # dopri5 resolves the fast T_g relaxation by taking many small steps: correct, only costly
+    # dopri5 resolves the fast T_g relaxation by taking many small steps: correct, only costly; the default
+    # integrator finds them held by stability and goes on with radau5, for less than half of that
     auto = gshlab.triaxial(model="gsh", axial_strain=0.02, points=20)
     full = gshlab.triaxial(model="gsh", axial_strain=0.02, points=20, effects="all")
-    assert full.attrs["gshlab"]["rhs_evals"] > 10 * auto.attrs["gshlab"]["rhs_evals"]
+    explicit = gshlab.triaxial(model="gsh", axial_strain=0.02, points=20, effects="all", integrator="dopri5")
+    assert explicit.attrs["gshlab"]["rhs_evals"] > 10 * auto.attrs["gshlab"]["rhs_evals"]
+    assert full.attrs["gshlab"]["integrator"] == "dopri5+radau5"
+    assert 2 * full.attrs["gshlab"]["rhs_evals"] < explicit.attrs["gshlab"]["rhs_evals"]
     # what the audit says T_g dynamics would add, against what they add: the relative change of the stress path
     # (docs/effects.md; axisymmetric, |σ| = √(σ_a² + 2σ_r²)), within the audit's bounds on both sides
     estimate = auto.attrs["gshlab"]["dropped"]["gsh"]["tg_dynamic"]

@@ -174,6 +174,22 @@ def jacobian_fd(cp, y, D, work, norm, Jm, yp, fp, f0, Dc):
 
 
 @kernel
+def _jacobian_for_attempt(cp, y, D, work, norm, sw, attempt, yp, fp, f0, Dc):
+    """An implicit step's Jacobian (sw.jac): evaluated at y where the segment has none yet, and again on the second
+    attempt where the one in use is not fresh (taken at an earlier step's start); returns a status."""
+    imp = sw.implicit
+    if imp[IMP_HAVE_J] == 0.0 or (attempt == 1 and imp[IMP_FRESH] == 0.0):
+        st = jacobian_fd(cp, y, D, work, norm, sw.jac, yp, fp, f0, Dc)
+        if st != STATUS_OK:
+            return st
+        imp[IMP_JACS] += 1.0
+        imp[IMP_HAVE_J] = 1.0
+        imp[IMP_FRESH] = 1.0
+        imp[IMP_HG] = 0.0
+    return STATUS_OK
+
+
+@kernel
 def _factor_iteration_matrix(Jm, hg, LUm, pivm, Mm, imp):
     ny = Jm.shape[0]
     for i in range(ny):
@@ -210,14 +226,9 @@ def dirk_step(cp, tab, y, fy, h, D, sw, work, norm):
     Dc = iw[6, 0:6]
     ntol = imp[IMP_NTOL]
     for attempt in range(2):
-        if imp[IMP_HAVE_J] == 0.0 or (attempt == 1 and imp[IMP_FRESH] == 0.0):
-            st = jacobian_fd(cp, y, D, work, norm, Jm, iw[4], iw[5], iw[7], Dc)
-            if st != STATUS_OK:
-                return st
-            imp[IMP_JACS] += 1.0
-            imp[IMP_HAVE_J] = 1.0
-            imp[IMP_FRESH] = 1.0
-            imp[IMP_HG] = 0.0
+        st = _jacobian_for_attempt(cp, y, D, work, norm, sw, attempt, iw[4], iw[5], iw[7], Dc)
+        if st != STATUS_OK:
+            return st
         if imp[IMP_HG] != hg:
             if not _factor_iteration_matrix(Jm, hg, LUm, pivm, sw.M, imp):
                 return STATUS_SINGULAR
@@ -392,14 +403,9 @@ def radau_step(cp, tab, y, fy, h, D, sw, work, norm):
     # belongs to the embedded order-3 solution, the propagated one is far more accurate than it
     ntol = min(imp[IMP_NTOL], target ** 1.5) if adaptive else imp[IMP_NTOL]
     for attempt in range(2):
-        if imp[IMP_HAVE_J] == 0.0 or (attempt == 1 and imp[IMP_FRESH] == 0.0):
-            st = jacobian_fd(cp, y, D, work, norm, Jm, F[0], F[1], F[2], Dc)
-            if st != STATUS_OK:
-                return st
-            imp[IMP_JACS] += 1.0
-            imp[IMP_HAVE_J] = 1.0
-            imp[IMP_FRESH] = 1.0
-            imp[IMP_HG] = 0.0
+        st = _jacobian_for_attempt(cp, y, D, work, norm, sw, attempt, F[0], F[1], F[2], Dc)
+        if st != STATUS_OK:
+            return st
         if imp[IMP_HG] != hg:
             if not _factor_collocation(Jm, h, co, sw, imp):
                 return STATUS_SINGULAR

@@ -2,8 +2,9 @@
 
 Stiffness is found the way Hairer, Nørsett & Wanner's DOPRI5 finds it: after every accepted step of dopri5 the
 Lipschitz constant ρ along its last two stages (both at the step's end) gives h·ρ; dopri5 is stable on the negative
-real axis up to h·ρ ≈ 3.3, so a step with h·ρ > 3.25 is held by stability rather than accuracy, and 15 such steps in
-a row (fewer than 6 others between them) make the path stiff (gshlab.engine.steppers.stiffness_ratio, STIFF_*). From
+real axis up to h·ρ ≈ 3.3, so a step with h·ρ > 3.25 is held by stability rather than accuracy, and 100 such steps
+in a row (fewer than 6 others between them; :attr:`Auto.stiff_steps`) make the path stiff
+(gshlab.engine.steppers.stiffness_ratio). From
 that step on the segment goes on with radau5 from the state reached (the rows before are dopri5's), and so does the
 rest of the run. A path that is not stiff runs exactly as ``dopri5`` does, to the last digit: the test only looks.
 
@@ -23,8 +24,11 @@ class Auto(Integrator):
     name = AUTO
     adaptive = True
     step_budget = True  # its steps run in the segment loop, which honours Problem.max_steps (gshlab.engine.driver)
-    #: accepted steps in a row held by stability that make the path stiff (DOPRI5's warning comes after 15)
-    stiff_steps = 15
+    #: accepted steps in a row held by stability that make the path stiff. DOPRI5 warns after 15; auto waits longer,
+    #: as a switch is not a warning: where a rate form is nearly non-smooth (vw's intergranular strain with chi =
+    #: 1000, |h| near R) dopri5's steps are held for a few dozen steps, and radau5, whose order-3 estimate does not see
+    #: such a turn, missed tol there by 35x after a switch at 15 (not at 60); a stiff path holds thousands of steps
+    stiff_steps = 100
     description = "dopri5, and radau5 from where dopri5's steps are held by stability (stiff paths)"
 
     def __init__(self, explicit, stiff):
