@@ -775,7 +775,8 @@ def rates_figure(df, envelopes: dict, states: list, operators: dict, title: str 
     plt = _plt()
     shown = states[:RATES_PANELS]
     panels = len(shown) + 2
-    ncols = min(4, panels)
+    # four or three columns, whichever leaves fewer slots empty (the default 7 states: 3 x 3, none)
+    ncols = panels if panels <= 4 else min((4, 3), key=lambda c: (-panels % c, -c))
     nrows = -(-panels // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 3.5 * nrows), squeeze=False)
     axes = axes.ravel()
@@ -801,7 +802,7 @@ def rates_figure(df, envelopes: dict, states: list, operators: dict, title: str 
         a.set_ylabel("√2 σ̇_r/|H| [-]", fontsize=8)
         a.tick_params(labelsize=7)
     axes[0].plot([], [], marker="x", ls="none", color="0.3", label="the |D| term, Λ/|H| or N/|L|")
-    axes[0].legend(fontsize=7, loc="upper left")
+    axes[0].legend()  # the key above the panels (_finish)
     ang, nrm = axes[len(shown)], axes[len(shown) + 1]
     labels = [f"{st['sig_a']:g},{st['sig_r']:g}" + (f"\ne {st['e']:g}" if len({s['e'] for s in states}) > 1 else "")
               for st in states]
@@ -824,7 +825,7 @@ def rates_figure(df, envelopes: dict, states: list, operators: dict, title: str 
         a.legend(fontsize=6.5)
     for a in axes[panels:]:
         a.set_axis_off()
-    return _finish(fig, list(axes[:panels]), title)
+    return _finish(fig, list(axes[:panels]), title, key=axes[0])
 
 
 def moduli_figure(df, title: str = "small-strain moduli"):

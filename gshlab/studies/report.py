@@ -1294,13 +1294,15 @@ def _tornado(rep: Report, results: dict):
         a.invert_yaxis()
         a.set(title=title, xlabel=f"{title} [{unit}]" if unit not in ("-", "") else title)
         a.grid(True, axis="x", alpha=0.3)
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles = [Patch(color="#1f77b4", label="low value"), Patch(color="#d62728", label="high value"),
+    handles = [Line2D([], [], marker="|", ms=12, ls="none", color="k", label="the base run"),
+               Patch(color="#1f77b4", label="the parameter lowered"), Patch(color="#d62728", label="raised"),
                Patch(facecolor="white", edgecolor="k", hatch="//", label="did not liquefy: the cycles run")]
-    title = "one-at-a-time sensitivity (bars: from the base value, |)"
+    title = "one-at-a-time sensitivity: each bar from the base run's value to the run with one parameter changed"
     fig.suptitle(title, fontsize=11)
-    top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=3)
+    top_legend(fig, handles, [h.get_label() for h in handles], title, ncol=4)
     return fig, rows
 
 
