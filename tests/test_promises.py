@@ -1064,6 +1064,10 @@ def test_a_signal_while_the_command_line_loads_is_an_exit_code_not_a_traceback(t
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_a_signal_at_interpreter_shutdown_is_the_signal_s_exit_code_with_the_outputs_complete(tmp_path, sig):
     proc = _program(tmp_path, AT_SHUTDOWN, "triaxial", *SMALL, "--csv", "out.csv")
+    # one thread (signals.one_thread): a signal that lands on a library's thread at shutdown is flagged for a main
+    # thread that may have run its last bytecode (exit 0: 6 in 30 before, with numpy's OpenBLAS thread)
+    assert _wait_for(lambda: _state(proc.pid) in ("T", "Z", "gone"), 60)
+    assert len(os.listdir(f"/proc/{proc.pid}/task")) == 1
     _deliver(proc, sig)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + sig and b"Traceback" not in err, (proc.returncode, err)
@@ -1479,6 +1483,22 @@ def test_a_signal_while_the_outputs_are_renamed_leaves_them_all_new(tmp_path):
     out, err = proc.communicate(timeout=60)
     assert _ended_by(signal.SIGTERM, proc.returncode, err), (proc.returncode, err)
     assert files(tmp_path) == ["out.csv", "out.json"]
+    assert q_end(tmp_path / "out.csv") == pytest.approx(Q_SMALL, rel=1e-6)
+    assert json.loads((tmp_path / "out.json").read_text())["models"] == ["vw"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_signal_put_off_by_the_renames_is_not_lost_when_the_command_ends_first(tmp_path):
+    """A signal during the renames is put off (a timer makes it pending again 1 ms later); a command that finishes
+    before that timer runs ended with exit 0 — the signal lost (seen under load in CI). Here the timer never runs:
+    the command's end handles the signal itself."""
+    for name in ("out.csv", "out.json"):
+        (tmp_path / name).write_text("precious\n")
+    no_timer = "import gshlab.cli.signals as _signals\n_signals._again_soon = lambda signum, after=1e-3: None\n"
+    proc = _program(tmp_path, no_timer + AT_RENAME, "triaxial", *SMALL, "--csv", "out.csv", "--json", "out.json")
+    _deliver(proc, signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert _ended_by(signal.SIGTERM, proc.returncode, err), (proc.returncode, err)
     assert q_end(tmp_path / "out.csv") == pytest.approx(Q_SMALL, rel=1e-6)
     assert json.loads((tmp_path / "out.json").read_text())["models"] == ["vw"]
 

@@ -15,6 +15,7 @@ from . import signals
 
 if signals.is_the_program():  # first of all: a signal while the command line loads ends it cleanly
     signals.install()
+    signals.one_thread()  # before numpy loads: every stop signal reaches the main thread
 
 import contextlib  # noqa: E402 - after the signal handlers
 import sys  # noqa: E402

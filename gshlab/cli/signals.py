@@ -30,6 +30,8 @@ NAMES = ("SIGINT", "SIGTERM", "SIGHUP")
 EXIT_INTERRUPTED = 128 + signal.SIGINT
 
 _phase = "start"
+#: a signal put off (numba boxing, the renames) and not yet handled: the command's end handles it if its timer has not
+_pending: int | None = None
 
 
 class Stopped(BaseException):
@@ -81,19 +83,39 @@ def _exit_now(signum: int, say: bool) -> None:
     os._exit(128 + signum)
 
 
+def _stop(signum: int):
+    global _phase, _pending
+    _phase, _pending = "stopping", None
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Stopped(signum)
+
+
 def _handler(signum, frame):
-    global _phase
+    global _pending
     if _phase == "stopping":
         return
     if _phase != "run":
         _exit_now(signum, say=_phase == "start")
     if _in_numba_boxing(frame) or _committing():
+        _pending = signum
         _again_soon(signum)
         return
-    _phase = "stopping"
-    if signum == signal.SIGINT:
-        raise KeyboardInterrupt
-    raise Stopped(signum)
+    _stop(signum)
+
+
+#: the thread pools of numpy's BLAS libraries, held to one thread in the gshlab program (:func:`one_thread`)
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_thread() -> None:
+    """Keep the ``gshlab`` process to its main thread: numpy's OpenBLAS starts a worker thread when it loads, and the
+    kernel may deliver a stop signal to that thread; its C handler then flags it for the main thread, which at
+    interpreter shutdown may have run its last bytecode — the signal lost, exit 0 (seen in 6 of 30 SIGHUPs at
+    shutdown on a loaded two-core machine, none with one thread). gshlab's matrices are 6 × 6: BLAS threads buy
+    nothing there. Set before numpy is imported; a value the user set is kept."""
+    for name in BLAS_THREADS:
+        os.environ.setdefault(name, "1")
 
 
 def install() -> dict:
@@ -121,11 +143,15 @@ def command():
     try:
         yield
     finally:
-        if _phase == "run":  # after a stop signal the process stays "stopping" to its end
-            _phase = "done"
-        for sig, handler in old.items():
-            if handler is not _handler:
-                signal.signal(sig, handler)
+        try:
+            if _pending is not None and _phase == "run":  # put off during the last renames, its timer not run yet
+                _stop(_pending)  # (a daemon thread dies with the process): the command ends as the signal says
+        finally:
+            if _phase == "run":  # after a stop signal the process stays "stopping" to its end
+                _phase = "done"
+            for sig, handler in old.items():
+                if handler is not _handler:
+                    signal.signal(sig, handler)
 
 
 def is_the_program() -> bool:
