@@ -1,4 +1,5 @@
 import os
+import signal
 import sys
 
 import pytest
@@ -9,6 +10,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # a background compiler and switch mid-suite; tests/test_jit_paths.py checks "auto" itself. GSHLAB_JIT=0 (the
 # interpreted kernels) is kept where given.
 os.environ.setdefault("GSHLAB_JIT", "1")
+
+# The stop-signal tests (tests/test_promises.py) need the dispositions a command typed at a terminal has. A runner
+# started in the background (`nohup`, `cmd &` in a script) ignores SIGHUP or SIGINT and hands that down to every
+# process it starts, where gshlab keeps an ignored signal ignored, as it should: the suite restores the defaults.
+for _name, _default in (("SIGINT", signal.default_int_handler), ("SIGHUP", signal.SIG_DFL)):
+    if hasattr(signal, _name) and signal.getsignal(getattr(signal, _name)) is signal.SIG_IGN:
+        signal.signal(getattr(signal, _name), _default)
 
 # Hypothesis profiles. "ci", the default: derandomized (each test draws the same cases on every run and every clone)
 # and no example database (no `.hypothesis` store that replays a failure found once on every later run of a clone).

@@ -1022,11 +1022,11 @@ sys.meta_path.insert(0, _StopAtClick())
 """
 #: stop at interpreter shutdown, the command done
 AT_SHUTDOWN = f"import atexit\natexit.register(lambda: {STOP_SELF})"
-#: stop at the first rename of the command's outputs (every temporary file complete)
+#: stop at the first rename of the command's outputs (every temporary file complete; not a kernel-cache entry's)
 AT_RENAME = f"""
 _replace, _renaming = os.replace, []
 def _stop_at_rename(src, dst):
-    if not _renaming:
+    if not _renaming and os.path.basename(dst).startswith("out."):
         _renaming.append(src)
         {STOP_SELF}
     return _replace(src, dst)
