@@ -24,6 +24,7 @@ from .integrators import AUTO, DEFAULT, get_integrator
 from .linalg import SINGULAR_PIVOT, lu_factor6
 from .path import NX, Path, Segment, Start, is_real
 from .result import Result, RunStats, Stopped
+from .solution import Solution, shifted
 from .rhs import Work, new_work, rhs
 
 STRAIN_FLOOR = 1e-12  # absolute floor of the strain block in the error norm
@@ -49,6 +50,7 @@ class Problem:
     segment: Segment
     deadline: float | None = None  # time.monotonic() past which the run stops (STATUS_TIME_BUDGET), None: none
     _work: Work | None = None  # workspace of the compiled rhs, made on first use
+    keep_solution: bool = False  # the integrator keeps the segment's continuous solution (gshlab.engine.solution)
 
     @property
     def work(self) -> Work:
@@ -208,14 +210,17 @@ def fixed_steps(integ, path: Path, tol: float, max_steps: int) -> list[int]:
 
 
 def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, tol: float = DEFAULT_TOL,
-             max_steps: int = DEFAULT_MAX_STEPS, max_seconds: float | None = None) -> Result:
+             max_steps: int = DEFAULT_MAX_STEPS, max_seconds: float | None = None,
+             keep_solution: bool = False) -> Result:
     """Drive ``model`` from ``start`` along ``path``. Never raises for a physical limit: see ``Result.stopped``.
 
     ``tol`` in TOL_RANGE; ``max_steps`` (per segment, accepted and rejected steps) in [1, MAX_STEPS_CAP];
     ``max_seconds``: a wall-time budget of the integration — past it the run stops with ``time_budget`` (a failure:
     the rows so far and the last accepted state are kept), looked at between bounded kernel calls (some 10-100 ms
     each, gshlab.engine.segment) and between segments. The run's ``stats.seconds`` is the integration alone;
-    loading the integrator's kernels (the first run in a process) is ``stats.compile_seconds``."""
+    loading the integrator's kernels (the first run in a process) is ``stats.compile_seconds``. ``keep_solution``:
+    keep the steps' continuous extensions as ``Result.solution`` (gshlab.engine.solution; None where the integrator
+    keeps none) — the same steps and rows either way."""
     check_arguments(integrator, tol, max_steps, max_seconds)
     deadline = None if max_seconds is None else time.monotonic() + float(max_seconds)
     integ = get_integrator(integrator)
@@ -231,8 +236,10 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     D = np.zeros(6)
     t0 = 0.0
     controls = []
+    pieces = [] if keep_solution else None
     for k, seg in enumerate(path.segments):
         prob = build_problem(model, seg, y, max_steps, deadline)
+        prob.keep_solution = keep_solution
         controls.append(prob.control)
         if k == 0:
             stopped = unrouted(model, y)
@@ -250,6 +257,8 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
             stiff_from = {"segment": k, "time": float(t0 + out.switched)}
             used = f"{integ.explicit.name}+{integ.stiff.name}"
             integ = integ.stiff
+        if pieces is not None and (out.solution is not None or out.steps):  # (a segment without steps adds none)
+            pieces = None if out.solution is None else pieces + [shifted(p, t0) for p in out.solution]
         n = len(out.t)
         ts.extend(t0 + out.t)
         ys.extend(out.y)
@@ -268,7 +277,8 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
         used = integ.explicit.name
     return Result(model=model, path=path, start=start, integrator=used, tol=float(tol), stiff_from=stiff_from,
                   t=np.array(ts), y=Y, segment=np.array(segs), cycle=np.array(cycles), stats=stats, stopped=stopped,
-                  controls=stacked_controls(controls, len(path.segments)))
+                  controls=stacked_controls(controls, len(path.segments)),
+                  solution=Solution(pieces) if pieces else None)
 
 
 def integrate(integ, prob: Problem, y, out_t, tol, T_total, steps, D, stats: RunStats):

@@ -101,6 +101,10 @@ class Result:
     #: --integrator auto: {"segment": k, "time": t} where the path turned out stiff and the run went on with the
     #: stiff method (``integrator`` then names both, e.g. dopri5+radau5); None otherwise
     stiff_from: dict | None = None
+    #: y(t) between the rows (gshlab.engine.solution.Solution) when the run kept it, else None
+    solution: object = None
+    #: lab columns of rows of this run (``extra``'s function: u_pore, tau, ...), to evaluate them on the solution
+    lab_columns: object = None
 
     @property
     def strain(self) -> np.ndarray:
@@ -150,6 +154,31 @@ class Result:
         for k, v in self.model.extra_columns(self.state, self.void_ratio).items():
             data[k] = v
         return data
+
+    def columns(self) -> dict:
+        """The table's numeric columns (every column of :meth:`frame` but ``model``), as arrays."""
+        data = self.data()
+        del data["model"]
+        return data
+
+    def columns_at(self, t) -> dict:
+        """The columns of :meth:`columns` at the times ``t`` on the run's continuous solution (``solution`` must be
+        kept), the lab's own columns (``lab_columns``) included; ``step`` is then the fractional row position."""
+        from dataclasses import replace
+
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ends = np.array([self.t[self.segment == k].max() for k in range(int(self.segment.max()) + 1)])
+        seg = np.minimum(np.searchsorted(ends, t, side="left"), len(ends) - 1)
+        cyc = np.array([self.cycle[self.segment == k][0] for k in range(len(ends))])[seg]
+        # the start row first: lab columns are measured from it (u_pore = σ_r0 − σ_r, ...)
+        like = replace(self, t=np.r_[self.t[0], t], y=np.vstack([self.y[:1], self.solution(t)]),
+                       segment=np.r_[self.segment[0], seg], cycle=np.r_[self.cycle[0], cyc], extra={},
+                       solution=None)
+        if self.lab_columns is not None:
+            like.extra = self.lab_columns(like)
+        out = {k: np.asarray(v)[1:] for k, v in like.columns().items()}
+        out["step"] = np.interp(t, self.t, np.arange(len(self.t), dtype=float))
+        return out
 
     def metadata(self) -> dict:
         d = {"model": self.model.label, "name": self.model.name, "integrator": self.integrator, "tol": self.tol}

@@ -6,7 +6,9 @@ Each pass proposes a step (:func:`gshlab.engine.steppers.step`), lets the contro
 The steps are the controller's alone: the output rows inside an accepted step are filled from its continuous
 extension (:func:`gshlab.engine.steppers.dense_at`); the segment's end is a real step (the next segment starts from
 an integrated state), and so is the state at an event. An adaptive step that passes through an isotropic stress
-ends there (gshlab.engine.events.isotropic_crossing). A run that fails keeps every state it accepted.
+ends there (gshlab.engine.events.isotropic_crossing). A run that fails keeps every state it accepted. When asked
+(:data:`Kept` with room), the loop also keeps each accepted step's continuous extension: the run's solution between
+the rows (gshlab.engine.solution), on which the lab's numbers are located.
 
 **Bounded calls.** One call of :func:`rk_segment` starts at most ``budget`` right-hand-side evaluations (a few tens
 of milliseconds, :data:`EVALS_PER_CALL`) and then returns STATUS_PAUSED; called again with the same buffers it goes
@@ -38,6 +40,12 @@ from .steppers import (DENSE_ROWS, FIXED_NEWTON_TOL, IMP_ETA, IMP_JACS, IMP_LUS,
 #: an output time less than this fraction of the output spacing before an event is the event's row (a stop placed on
 #: an output time is located there to the accuracy of the solution, not exactly: no near-duplicate row)
 EVENT_MERGE = 1e-3
+
+#: the continuous solution of a segment, kept when there is room: per accepted step its start time t0 and size h
+#: (from the segment's start), the time t1 up to which it holds (an event's step ends inside it) and the coefficient
+#: rows Q of its continuous extension (gshlab.engine.steppers.prepare_dense); ``count[0]`` counts every accepted step,
+#: those beyond the room included (zero room keeps none). An argument of the kernel, never handed back by it
+Kept = namedtuple("Kept", ["t0", "h", "t1", "Q", "count"])
 
 #: what the loop reports: the segment's status, the event index (stop condition or model limit, else −1), the output
 #: rows written, accepted and rejected steps, the sum of accepted relative error estimates, the status of the last
@@ -146,6 +154,21 @@ def _emit(Y, Tout, iout, y, t):
 
 
 @kernel
+def _keep(kept, t, h, t1, sw):
+    """Keep the continuous extension of the accepted step t → t + h, valid up to t1, if there is room."""
+    n = kept.count[0]
+    if n < kept.t0.size:
+        kept.t0[n] = t
+        kept.h[n] = h
+        kept.t1[n] = t1
+        Q = sw.dense
+        for r in range(Q.shape[0]):
+            for k in range(Q.shape[1]):
+                kept.Q[n, r, k] = Q[r, k]
+    kept.count[0] = n + 1
+
+
+@kernel
 def _event_status(ev, index):
     return STATUS_STOP if index < ev.kind.size else STATUS_LIMIT
 
@@ -185,13 +208,14 @@ def _fill(Y, Tout, iout, last, out_t, t0, h, t_end, tab, sw):
 
 
 @kernel
-def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, cbuf, budget):
+def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, cbuf, budget, kept):
     """Integrate one segment of the control ``cp`` with the tableau ``tab`` under the controller ``ctl``, for at
     most ``budget`` right-hand-side evaluations per call (then STATUS_PAUSED: call again to go on).
 
     ``ev``: the EventSpec; ``blk``, ``floor``: block starts and floors of the error norm; ``y0``: the segment's start;
     ``D``: warm start of the strain rate (updated to the last one); ``out_t``: output times from the segment start
-    (the last is its end). Y[k], Tout[k] receive the output states and times. ``fbuf``, ``ibuf``, ``cbuf``: the
+    (the last is its end). Y[k], Tout[k] receive the output states and times; ``kept`` (:data:`Kept`) the accepted
+    steps' continuous extensions, as far as it has room (it carries its count from one call to the next). ``fbuf``, ``ibuf``, ``cbuf``: the
     buffers of :func:`buffer_sizes`, zeros on the first call, carrying the segment from one call to the next.
     Returns the fields of a :data:`LoopOutcome` (the counters over the whole segment).
 
@@ -321,12 +345,14 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
             theta, i_ev = locate_event(cp, ev, tab, y, fy, h_try, g1, i1, D, sw, work, norm, y_event)
             err_sum += r * theta
             t_event = t + theta * h_try
+            _keep(kept, t, h_try, t_event, sw)
             iout = _fill(Y, Tout, iout, nout - 1, out_t, t, h_try, t_event - EVENT_MERGE * T_seg / nout, tab, sw)
             for k in range(ny):
                 Y[iout, k] = y_event[k]
             Tout[iout] = t_event
             return _outcome(_event_status(ev, i_ev), i_ev, iout + 1, steps, rejected, err_sum, last_fail, work, sw)
         err_sum += r
+        _keep(kept, t, h_try, t_end, sw)
         iout = _fill(Y, Tout, iout, nout - 1, out_t, t, h_try, t_end, tab, sw)
         if ctl.stiff_check > 0:
             if stiffness_ratio(tab, sw, y, y1, norm) > STIFF_H_RHO:

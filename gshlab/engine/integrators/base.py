@@ -56,6 +56,9 @@ class SegmentOutcome:
     jacobians: int = 0  # implicit methods: Jacobians evaluated (their rhs evaluations are in rhs_evals)
     factorizations: int = 0  # implicit methods: LU factorisations of the iteration matrix
     switched: float = -1.0  # --integrator auto: when (from the segment's start) it went on with the stiff method
+    #: the segment's continuous solution: a list of pieces (gshlab.engine.solution, times from the segment's start)
+    #: when the problem asked for it (``problem.keep_solution``) and the integrator keeps one; None otherwise
+    solution: list | None = None
 
 
 MAX_DEFAULT_STEPS = 100_000  # fixed-step methods: cap of the steps derived from tol (give steps= to go further)
@@ -156,7 +159,8 @@ class RungeKutta(Integrator):
 
     def _kernel_args(self, problem, y0, out_t, tol, total_duration, steps, D, Y, T, stiff_steps=0) -> tuple:
         """The arguments of gshlab.engine.segment.rk_segment; D (the strain-rate warm start), Y and T (output rows
-        and times) are the caller's. The buffers that carry the segment from one call to the next are made here.
+        and times) are the caller's. The buffers that carry the segment from one call to the next are made here, and
+        the room for its continuous solution where the problem keeps it (:func:`_room`).
         ``stiff_steps``: watch the steps for stiffness, that many in a row held by stability (0: do not)."""
         from ..controller import make_controller
         from ..segment import EVALS_PER_CALL, buffer_sizes
@@ -170,9 +174,10 @@ class RungeKutta(Integrator):
         sizes = self._sizes.get(key)
         if sizes is None:
             sizes = self._sizes[key] = buffer_sizes(*key[:2], y0.size - 7, key[2], self.kind)
+        kept = _room(None, y0.size, EVALS_PER_CALL if getattr(problem, "keep_solution", False) else -1)
         return (problem.control, problem.events, tab, ctl, problem.blk, problem.floor, y0, D, out_t, Y, T,
                 np.zeros(sizes[0]), np.zeros(sizes[1], dtype=np.int64), np.zeros(sizes[2], dtype=np.complex128),
-                EVALS_PER_CALL)
+                EVALS_PER_CALL, kept)
 
     @staticmethod
     def _buffers(out_t, y0, D0):
@@ -193,7 +198,8 @@ class RungeKutta(Integrator):
         """The segment in bounded kernel calls (gshlab.engine.segment: a signal is acted on between them); past the
         problem's deadline, the rows so far and the last accepted state, with STATUS_TIME_BUDGET. With ``stiff``
         (auto): where ``stiff_steps`` steps in a row are held by stability the rest of the segment, from the last
-        accepted state, with that method (``switched``: when)."""
+        accepted state, with that method (``switched``: when). A problem that keeps its solution gets the accepted
+        steps' continuous extensions (``solution``; its room grows between calls, :func:`_room`)."""
         from ..segment import L_T, Y_AT, LoopOutcome, rk_segment
 
         D, Y, T = self._buffers(out_t, y0, D0)
@@ -204,7 +210,8 @@ class RungeKutta(Integrator):
             if out.status == STATUS_STIFF:
                 fbuf = args[11]
                 return self._go_on_stiff(out, Y, T, fbuf[Y_AT:Y_AT + len(y0)].copy(), float(fbuf[L_T]), stiff,
-                                         problem, np.asarray(out_t, float), tol, total_duration, steps, D)
+                                         problem, np.asarray(out_t, float), tol, total_duration, steps, D,
+                                         self._pieces(args[-1]))
             if out.status != STATUS_PAUSED:
                 n_out, status = out.n_out, out.status
                 break
@@ -213,19 +220,43 @@ class RungeKutta(Integrator):
                 n_out = _emit_last(Y, T, out.n_out, fbuf[Y_AT:Y_AT + len(y0)], fbuf[L_T])
                 status = STATUS_TIME_BUDGET
                 break
+            args = args[:-1] + (_room(args[-1], len(y0), args[-2]),)
         return SegmentOutcome(t=T[:n_out].copy(), y=Y[:n_out].copy(), status=int(status),
                               event=int(out.event), steps=int(out.steps), rejected=int(out.rejected),
                               rhs_evals=int(out.rhs_evals), error_estimate=float(out.error_sum),
                               control_iterations=int(out.control_iterations),
                               control_residual=float(out.control_residual), D=D, last_fail=int(out.last_fail),
-                              jacobians=int(out.jacobians), factorizations=int(out.factorizations))
+                              jacobians=int(out.jacobians), factorizations=int(out.factorizations),
+                              solution=self._pieces(args[-1]))
+
+    def _pieces(self, kept):
+        """The kept steps as a list of pieces of the continuous solution (None: none kept; gshlab.engine.solution)."""
+        from ..solution import StepPieces
+
+        n = int(kept.count[0])
+        if not len(kept.t0) or n > len(kept.t0):  # (room made before every call: never short; else none kept)
+            return None
+        if not n:
+            return []
+        return [StepPieces(kept.t0[:n].copy(), kept.h[:n].copy(), kept.t1[:n].copy(), kept.Q[:n].copy(), self.fsal,
+                           self.dense_nodes())]
+
+    def dense_nodes(self):
+        """A collocation method's nodes and quartic of its continuous extension (gshlab.engine.solution.StepPieces);
+        None: the extension is the Hermite or quadratic form."""
+        return None
 
     @staticmethod
-    def _go_on_stiff(out, Y, T, y_s, t_s, stiff, problem, out_t, tol, total_duration, steps, D) -> SegmentOutcome:
+    def _go_on_stiff(out, Y, T, y_s, t_s, stiff, problem, out_t, tol, total_duration, steps, D,
+                     head) -> SegmentOutcome:
         """The rows ``out.n_out`` so far, then the rest of the segment from y_s at t_s with the stiff method (its
-        output times shifted to start there): one outcome, its counters summed."""
+        output times shifted to start there): one outcome, its counters summed; its solution ``head`` (the pieces so
+        far, or None) and the stiff method's."""
+        from ..solution import shifted
+
         n = out.n_out
         rest = stiff.integrate_segment(problem, y_s, out_t[n:] - t_s, tol, total_duration, steps, D)
+        solution = None if head is None or rest.solution is None else head + [shifted(p, t_s) for p in rest.solution]
         return SegmentOutcome(t=np.concatenate([T[:n], rest.t + t_s]), y=np.concatenate([Y[:n], rest.y]),
                               status=rest.status, event=rest.event, steps=int(out.steps) + rest.steps,
                               rejected=int(out.rejected) + rest.rejected,
@@ -234,7 +265,27 @@ class RungeKutta(Integrator):
                               control_iterations=max(int(out.control_iterations), rest.control_iterations),
                               control_residual=max(float(out.control_residual), rest.control_residual), D=rest.D,
                               last_fail=rest.last_fail, jacobians=rest.jacobians, factorizations=rest.factorizations,
-                              switched=t_s)
+                              switched=t_s, solution=solution)
+
+
+def _room(kept, ny: int, budget: int):
+    """Room for the continuous extensions of the steps the next kernel call may accept (gshlab.engine.segment.Kept):
+    ``kept`` (None: a new one) with room for ``budget`` + 1 steps beyond those it holds — a call starts at most
+    ``budget`` evaluations and every accepted step takes one at least. np.empty: memory is taken only as steps are
+    written. ``budget`` < 0: no room (the solution is not kept)."""
+    from ..segment import Kept
+    from ..steppers import DENSE_ROWS
+
+    n = 0 if kept is None else int(kept.count[0])
+    if kept is not None and (not len(kept.t0) or len(kept.t0) - n > budget):
+        return kept
+    room = 0 if budget < 0 else max(n + budget + 1, 2 * n)
+    new = Kept(np.empty(room), np.empty(room), np.empty(room), np.empty((room, DENSE_ROWS, ny)),
+               np.array([n], dtype=np.int64))
+    if n:
+        for a, b in zip(new[:4], kept[:4]):
+            a[:n] = b[:n]
+    return new
 
 
 def _emit_last(Y, T, n_out: int, y, t: float) -> int:

@@ -118,6 +118,11 @@ class RadauIIA(RungeKutta):
         co[CO_OMEGA0] = k["omega0"]
         return co
 
+    def dense_nodes(self) -> np.ndarray:
+        """(c1, c2, ω1…ω4): the collocation polynomial's first nodes and the quartic correction of its continuous
+        extension (gshlab.engine.steppers.dense_at, gshlab.engine.solution.StepPieces)."""
+        return np.concatenate([self.c[1:3], self.constants["omega"]])
+
     def check_tableau(self) -> None:
         s = len(self.c)
         assert s == 4 and self.c[0] == 0.0 and not self.A[0].any() and not self.A[:, 0].any(), \

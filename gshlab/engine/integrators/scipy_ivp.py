@@ -88,6 +88,7 @@ class ScipyIVP(Integrator):
         y0 = np.ascontiguousarray(y0, float)
         D = np.array(D0, dtype=float)
         counters = problem.work.counters
+        keep = bool(getattr(problem, "keep_solution", False))
         tracker = _Tracker(y0)
         g0, i0 = problem.event(y0)
         if g0 >= 0.0:
@@ -122,7 +123,7 @@ class ScipyIVP(Integrator):
             options["jac"] = _forward_jacobian(fun, blocks, floor)
         try:
             sol = solve_ivp(fun, (0.0, T_seg), y0, method=self.solver_class(), t_eval=out_t, events=event,
-                            rtol=tol, atol=atol, tracker=tracker, **options)
+                            rtol=tol, atol=atol, tracker=tracker, dense_output=keep, **options)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             # scipy gave up inside a step (non-finite values reached its linear algebra): a numerical failure,
             # reported with the last accepted state like any other
@@ -143,9 +144,14 @@ class ScipyIVP(Integrator):
                 t_out.append(tracker.t)
                 y_out.append(tracker.y)
         njev = int(getattr(sol, "njev", 0))
-        return self._outcome(np.array(t_out), np.array(y_out) if y_out else y0[None, :], status, ev, tracker,
-                             counters, D, tracker.last_fail if status == STATUS_UNDERFLOW else 0,
-                             tracker.steps * tol, njev)
+        out = self._outcome(np.array(t_out), np.array(y_out) if y_out else y0[None, :], status, ev, tracker,
+                            counters, D, tracker.last_fail if status == STATUS_UNDERFLOW else 0,
+                            tracker.steps * tol, njev)
+        if keep and getattr(sol, "sol", None) is not None and len(sol.sol.ts) > 1:
+            from ..solution import ScipyPiece
+
+            out.solution = [ScipyPiece(0.0, sol.sol, 0.0, float(t_out[-1]))]
+        return out
 
     @staticmethod
     def _outcome(t, y, status, event, tracker, counters, D, last_fail, err_est, njev=0) -> SegmentOutcome:

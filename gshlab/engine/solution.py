@@ -1,0 +1,150 @@
+"""The continuous solution of a run: y(t) between its rows, as the integrator's steps give it.
+
+The output rows are the steps' continuous extensions evaluated at the output times (gshlab.engine.steppers); a run
+that keeps its solution (``simulate(..., keep_solution=True)``) keeps those extensions themselves, one piece per
+accepted step, so that a number read off the run — a peak, a crossing, a minimum — can be located on the solution
+instead of searched for among the rows: it is then the same whatever the rows (``--points``).
+
+A piece of a Runge-Kutta step from t0 of size h holds for t0 ≤ t ≤ t1 (t1 < t0 + h where an event ended the step)
+with θ = (t − t0)/h and the coefficient rows Q of :func:`gshlab.engine.steppers.prepare_dense`:
+
+* first-same-as-last tableaus: y = Q0 + θQ1 + a[(1 − 2θ)Q1 + (θ − 1)Q2 + θQ3] + a²Q4, a = θ(θ − 1);
+* collocation (radau5): y = Q0 + s[Q1 + (s − c2 + 1)(Q2 + (s − c1 + 1)Q3)] + Ω(θ)Q4, s = θ − 1, with the nodes c1, c2
+  and the quartic Ω(θ) = ω1θ + ω2θ² + ω3θ³ + ω4θ⁴ of :func:`gshlab.engine.steppers._prepare_collocation_dense`;
+* the others: y = Q0 + θQ2 + θ²Q3.
+
+scipy's methods keep their own dense output (``OdeSolution``), one per segment. Segments follow each other in time:
+the pieces are contiguous, and the solution is continuous (a segment starts from the state its predecessor ended
+in) though its derivative may jump at a segment boundary (a kink of the loading).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class StepPieces:
+    """The kept steps of one segment of a Runge-Kutta integrator (times from the run's start)."""
+
+    t0: np.ndarray  # (n,) start of each step
+    h: np.ndarray  # (n,) its size
+    t1: np.ndarray  # (n,) where it stops holding (t0 + h, or the event inside it)
+    Q: np.ndarray  # (n, 5, ny) coefficient rows
+    fsal: bool  # the cubic Hermite form (with the tableau's dense coefficients) or the quadratic
+    #: a collocation method's (c1, c2, ω1, ω2, ω3, ω4) (the form of the module docstring), None for the others
+    collocation: np.ndarray | None = None
+
+    @property
+    def start(self) -> float:
+        return float(self.t0[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.t1[-1])
+
+    def _index(self, t):
+        return np.clip(np.searchsorted(self.t0, t, side="right") - 1, 0, len(self.t0) - 1)
+
+    def __call__(self, t: np.ndarray, derivative: bool = False) -> np.ndarray:
+        k = self._index(t)
+        h = self.h[k]
+        th = ((t - self.t0[k]) / h)[:, None]
+        Q = self.Q[k]
+        if self.collocation is not None:
+            return self._collocation(Q, th, h, derivative)
+        if not self.fsal:
+            if derivative:
+                return (Q[:, 2] + 2.0 * th * Q[:, 3]) / h[:, None]
+            return Q[:, 0] + th * Q[:, 2] + th * th * Q[:, 3]
+        d, f0, f1, bub = Q[:, 1], Q[:, 2], Q[:, 3], Q[:, 4]
+        a = th * (th - 1.0)
+        inner = (1.0 - 2.0 * th) * d + (th - 1.0) * f0 + th * f1
+        if derivative:
+            da = 2.0 * th - 1.0
+            return (d + da * inner + a * (-2.0 * d + f0 + f1) + 2.0 * a * da * bub) / h[:, None]
+        return Q[:, 0] + th * d + a * inner + a * a * bub
+
+    def _collocation(self, Q, th, h, derivative):
+        c1m1, c2m1, w1, w2, w3, w4 = self.collocation[0] - 1.0, self.collocation[1] - 1.0, *self.collocation[2:]
+        s = th - 1.0
+        u = Q[:, 2] + (s - c1m1) * Q[:, 3]
+        v = Q[:, 1] + (s - c2m1) * u
+        if derivative:
+            dv = u + (s - c2m1) * Q[:, 3]
+            dom = w1 + th * (2.0 * w2 + th * (3.0 * w3 + th * 4.0 * w4))
+            return (v + s * dv + dom * Q[:, 4]) / h[:, None]
+        om = th * (w1 + th * (w2 + th * (w3 + th * w4)))
+        return Q[:, 0] + s * v + om * Q[:, 4]
+
+    def knots(self) -> np.ndarray:
+        """The step boundaries (start of each step and the last end)."""
+        return np.append(self.t0, self.t1[-1])
+
+
+@dataclass
+class ScipyPiece:
+    """The dense output of one ``solve_ivp`` call (times from the run's start)."""
+
+    offset: float
+    sol: object  # scipy.integrate.OdeSolution over [0, end − offset]
+    start: float
+    end: float
+
+    def __call__(self, t: np.ndarray, derivative: bool = False) -> np.ndarray:
+        tau = np.clip(t - self.offset, self.sol.t_min, self.sol.t_max)
+        if not derivative:
+            return np.asarray(self.sol(tau)).T
+        # OdeSolution has no derivative: a central difference of its interpolant, one-sided at the ends
+        span = self.sol.t_max - self.sol.t_min
+        d = 1e-7 * max(span, 1e-300)
+        lo, hi = np.maximum(tau - d, self.sol.t_min), np.minimum(tau + d, self.sol.t_max)
+        return (np.asarray(self.sol(hi)) - np.asarray(self.sol(lo))).T / (hi - lo)[:, None]
+
+    def knots(self) -> np.ndarray:
+        ts = np.asarray(self.sol.ts, float) + self.offset
+        return ts[(ts >= self.start) & (ts <= self.end)]
+
+
+def shifted(piece, t0: float):
+    """A piece with its times moved by t0 (a segment's pieces, timed from its start, to the run's times)."""
+    from dataclasses import replace
+
+    if isinstance(piece, StepPieces):
+        return replace(piece, t0=piece.t0 + t0, t1=piece.t1 + t0)
+    return replace(piece, offset=piece.offset + t0, start=piece.start + t0, end=piece.end + t0)
+
+
+@dataclass
+class Solution:
+    """y(t) of a run from its start to its last row: the kept pieces of every segment, in order."""
+
+    pieces: list = field(default_factory=list)
+
+    @property
+    def start(self) -> float:
+        return self.pieces[0].start
+
+    @property
+    def end(self) -> float:
+        return self.pieces[-1].end
+
+    def __call__(self, t, derivative: bool = False) -> np.ndarray:
+        """States (len(t), ny) at the times t (clipped to [start, end]); ``derivative``: dy/dt instead (the right
+        derivative at a segment boundary)."""
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.start, self.end)
+        starts = np.array([p.start for p in self.pieces])
+        which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.pieces) - 1)
+        out = None
+        for k in np.unique(which):
+            sel = which == k
+            y = self.pieces[k](t[sel], derivative)
+            if out is None:
+                out = np.empty((len(t), y.shape[1]))
+            out[sel] = y
+        return out
+
+    def knots(self) -> np.ndarray:
+        """Every step boundary of the run, in order."""
+        return np.unique(np.concatenate([p.knots() for p in self.pieces]))
