@@ -461,12 +461,13 @@ def _limit_lines(a, model, st, curve, g):
 
 
 def axisym_figure(df, title: str = "", limit_lines: dict | None = None, legend: dict | None = None, table=None,
-                  stops: dict | None = None):
+                  stops: dict | None = None, turns: dict | None = None):
     """Axisymmetric tests. Drained: q–ε_a, ε_v–ε_a, q–p (with each model's limit lines), e–log p. Undrained
     (constant volume, ``u_pore``): the effective stress path q–p′ with the limit lines and ○ at the phase
     transformation, q–ε_a, u–ε_a, p′–ε_a. ``legend``: model -> label; ``table``: the comparison table, as a panel;
-    ``stops``: model -> the named limit it stopped at (✕ at the end of its curves). A model that runs away is
-    clipped (:func:`clip_runaways`)."""
+    ``stops``: model -> the named limit it stopped at (✕ at the end of its curves); ``turns``: model -> (p′, q) of
+    its phase transformation as the run located it (else read off the rows). A model that runs away is clipped
+    (:func:`clip_runaways`)."""
     from .tests_lab.metrics import phase_transformation
 
     undrained = "u_pore" in df and float(np.abs(df["eps_v"]).max()) < 1e-9  # at constant volume
@@ -481,9 +482,13 @@ def axisym_figure(df, title: str = "", limit_lines: dict | None = None, legend: 
         if undrained:
             curve(ax[1, 0], 100 * g["eps_a"], g["u_pore"], model, st, end)
             curve(ax[1, 1], 100 * g["eps_a"], g["p"], model, st, end)
-            j = phase_transformation({"p": g["p"].to_numpy()})
-            if j is not None:
-                path.plot([g["p"].iloc[j]], [g["q"].iloc[j]], marker="o", ms=7, mfc="white", ls="none", **st)
+            if turns is not None:
+                pt = turns.get(model)
+            else:
+                j = phase_transformation({"p": g["p"].to_numpy()})
+                pt = None if j is None else (g["p"].iloc[j], g["q"].iloc[j])
+            if pt is not None:
+                path.plot([pt[0]], [pt[1]], marker="o", ms=7, mfc="white", ls="none", **st)
         else:  # drained paths of one start overlap: each one's end marked
             if not end:
                 path.plot([g["p"].iloc[-1]], [g["q"].iloc[-1]], marker="s", ms=5, ls="none", **st)

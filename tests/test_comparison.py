@@ -31,7 +31,8 @@ def test_mohr_coulomb_angle_of_the_stress_ratio():
 def test_phase_transformation_is_where_p_stops_falling_and_starts_rising():
     assert phase_transformation({"p": np.array([100.0, 90, 80, 80, 85, 95])}) == 2
     assert phase_transformation({"p": np.array([100.0, 90, 80, 70])}) is None  # falls to the end
-    assert phase_transformation({"p": np.array([100.0, 101, 99, 120])}) is None  # rose before it fell
+    assert phase_transformation({"p": np.array([100.0, 101, 99, 120])}) == 2  # an elastic rise first is passed over
+    assert phase_transformation({"p": np.array([100.0, 101, 105, 120])}) is None  # never falls
     assert phase_transformation({"p": np.array([100.0, 100 - 1e-12, 100.0, 90, 95])}) == 3  # round-off is no turn
 
 

@@ -285,7 +285,8 @@ def test_python_api_signature_and_compare_dss(cli, tmp_path):
     assert set(m.index) == {"vw", "kolymbas"} and (m["G_sec_1e-5"] > 0).all() and (m.u_pore_max > 0).all()
     c = pd.read_csv(tmp_path / "c.csv")
     g = [x.gamma.to_numpy() for _, x in c.groupby("model", sort=False)]
-    assert np.array_equal(g[0], g[1]) and 1e-5 in set(np.round(g[0], 15))  # one path, refined at 1e-5
+    # one path, the test's own (its rows never reach 1e-5 > 0: G_sec_1e-5 is located on each run's solution)
+    assert np.array_equal(g[0], g[1]) and len(g[0]) == 101 and g[0][1] > 1e-5
 
 
 def test_csr_n_sweep_preset_plots_every_point_liquefied_or_not(cli, tmp_path):

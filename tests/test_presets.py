@@ -81,8 +81,16 @@ def test_a_gsh_oedometer_to_1_mpa_on_the_seed_elastic_set_says_it_left_the_sand_
     ed, _ = e_d_and_e_i("karlsruhe", df.p.to_numpy())
     k = int(np.argmax(df.e.to_numpy() < ed))
     assert k > 0 and np.all(df.e.to_numpy()[:k] >= ed[:k])
-    assert f"at row {k} " in w and f"e = {df.e[k]:.4f} < e_d(p) = {ed[k]:.4f} at p = {df.p[k]:.4g} kPa" in w
+    # the crossing is located on the run's solution, between the rows on either side of it, e = e_d(p) there
+    at = meta["runs"][0]["void_ratio_range"]
+    assert at["policy"] == "warning" and at["bound"] == "e_d(p)" and at["side"] == "below" and at["located"]
+    leave = at["leaves"]
+    assert df.eps_a[k - 1] < leave["eps_a"] < df.eps_a[k] and leave["e"] == pytest.approx(leave["bound"], abs=1e-12)
+    ed_there, _ = e_d_and_e_i("karlsruhe", leave["p"])
+    assert leave["bound"] == pytest.approx(ed_there[0], rel=1e-12)
+    assert f"at eps_a = {leave['eps_a']:.4g}: e = e_d(p) = {leave['e']:.4f} at p = {leave['p']:.4g} kPa" in w
     assert f"furthest out at e = {df.e.iloc[-1]:.4f}" in w and df.e.iloc[-1] < 0.3  # 0.70 -> 0.28 at 1 MPa
+    assert "[e < e_d(p) from ε_a" in out  # the summary line says so too
 
 
 def test_the_vw_fitted_set_stays_inside_the_range_to_1_mpa_and_says_nothing():
@@ -109,7 +117,7 @@ def test_any_model_is_held_to_the_range_kolymbas_above_e_i_and_a_start_outside_i
     df = gshlab.triaxial(model="kolymbas", material="karlsruhe", axial_strain=0.4, points=20)
     (w,) = void_warnings(df)
     _, ei = e_d_and_e_i("karlsruhe", df.p.to_numpy())
-    assert re.search(r"kolymbas: .* at row \d+ .*: e = [0-9.]+ > e_i\(p\)", w) and df.e.iloc[-1] > ei[-1]
+    assert re.search(r"kolymbas: .* at eps_a = [0-9.]+: e = e_i\(p\) = [0-9.]+", w) and df.e.iloc[-1] > ei[-1]
     df = gshlab.triaxial(model="gsh", material="karlsruhe", e0=0.45, axial_strain=1e-3, points=2)
     (w,) = void_warnings(df)
     assert "at the start: e = 0.4500 < e_d(p)" in w

@@ -131,13 +131,19 @@ def summary(test, run, df, verbose: bool) -> str:
         if test.figure == "dss":
             from ..tests_lab.dss import summary_line as dss_line
 
-            line = dss_line(g)
+            line = dss_line(g, r if run.numbers else None)
         else:
-            line = f"{r.model.label:>12}  " + summary_line(test.name, g)
+            line = f"{r.model.label:>12}  " + summary_line(test.name, g, run.numbers_of(r)[0] if run.numbers
+                                                           else None)
         if verbose:
             line += (f"  | {r.integrator} ({_kernels(s)}) steps {s.steps} (rejected {s.rejected})  rhs {s.rhs_evals}  "
                      f"{s.seconds * 1e3:.1f} ms  error estimate {s.error_estimate:.1e}  "
                      f"control iterations <= {s.control_iterations}, residual <= {s.control_residual:.1e}")
+        if r.void_ratio_range:  # the policy: a warning (gshlab.tests_lab.common.VOID_RATIO_POLICY), said here too
+            v = r.void_ratio_range
+            where = ("from the start" if v["leaves"]["eps_a"] == 0.0 else
+                     f"from ε_a {100 * v['leaves']['eps_a']:.2f} %")
+            line += f"  [e {'<' if v['side'] == 'below' else '>'} {v['bound']} {where}]"
         if r.stopped:
             line += f"  [stopped: {r.stopped.reason}]"
         lines.append(line)
@@ -151,25 +157,29 @@ def _kernels(stats) -> str:
     return text + (f"; {stats.redone_seconds * 1e3:.0f} ms interpreted redone" if stats.redone_seconds else "")
 
 
-def summary_line(test: str, g) -> str:
+def summary_line(test: str, g, numbers: dict | None = None) -> str:
     """One model's numbers an engineer reads first (definitions: :mod:`gshlab.tests_lab.metrics`): drained triaxial
     φ_peak, ε_a there, q_max, ε_v at the end; undrained p′_min, u_max and the phase transformation; oedometer K0 at
-    the end of loading and C_c; cyclic the per-cycle table in one line; a run file q_max, q_end, p_end, e_end."""
+    the end of loading and C_c; cyclic the per-cycle table in one line; a run file q_max, q_end, p_end, e_end.
+    ``numbers``: the run's own (:meth:`gshlab.tests_lab.common.LabRun.numbers_of`, the comparison table's), else
+    those of the rows ``g``."""
     import numpy as np
 
     from ..tests_lab import metrics
 
     cols = {c: np.asarray(g[c]) for c in g.columns}
     q, e_end = cols["q"], float(cols["e"][-1])
-    q_big = float(q[int(abs(q).argmax())])
+    if test in ("triaxial", "oedometer") and numbers is None:
+        numbers = metrics.NUMBERS[test](cols)[0]
     if test == "triaxial" and "u_pore" not in cols:
-        v, _ = metrics.triaxial_numbers(cols)
-        at_end = metrics.peak_row(cols) == len(q) - 1
-        return (f"φ_peak {v['phi_peak_deg']:5.2f}° at ε_a {100 * v['eps_a_peak']:.2f} %"
-                f"{' (the last row: no peak)' if at_end else ''}  q_{'min' if q_big < 0 else 'max'} {q_big:8.2f} kPa  "
-                f"ε_v,end {100 * v['eps_v_end']:+.2f} %  e_end {e_end:.4f}")
+        v = numbers
+        big = "min" if -v["q_min"] > v["q_max"] else "max"
+        where = (" (a plateau to the end)" if v["peak_plateau"] else
+                 " (still rising at the end: no peak)" if v["peak_rising"] else "")
+        return (f"φ_peak {v['phi_peak_deg']:5.2f}° at ε_a {100 * v['eps_a_peak']:.2f} %{where}  q_{big} "
+                f"{v['q_' + big]:8.2f} kPa  ε_v,end {100 * v['eps_v_end']:+.2f} %  e_end {e_end:.4f}")
     if test == "triaxial":
-        v, _ = metrics.triaxial_numbers(cols)
+        v = numbers
         if "q_pt" in v:
             pt = (f"phase transformation at q {v['q_pt']:.2f} kPa (p′ {v['p_pt']:.2f} kPa, "
                   f"ε_a {100 * v['eps_a_pt']:.2f} %)")
@@ -178,7 +188,7 @@ def summary_line(test: str, g) -> str:
                                                    "never falls)")
         return (f"p′_min {v['p_min']:8.2f} kPa  u_max {v['u_pore_max']:8.2f} kPa  {pt}  q_end {q[-1]:.2f} kPa")
     if test == "oedometer":
-        v, _ = metrics.oedometer_numbers(cols)
+        v = numbers
         load = cols["segment"] <= 0
         line = f"K0 {v['K0_end_of_loading']:.3f} (end of loading, σ_a {cols['sig_a'][load][-1]:.4g} kPa)"
         if "Cc" in v:

@@ -334,12 +334,19 @@ def classify_stop(model: Model, prob: Problem, out, y: np.ndarray, row: int, seg
     seg_name = prob.segment.name or f"segment {seg_index + 1}"
     if out.status == STATUS_LIMIT:
         k = out.event - len(prob.segment.stops)
-        if k >= len(model.limits):
+        if k > len(model.limits):
+            return Stopped("void_ratio", row, f"{model.name}: the void ratio reached 0 in {seg_name}: no packing of "
+                                              "grains is denser than the grains themselves", "limit")
+        if k == len(model.limits):
             return Stopped("stress_range", row, f"{model.name}: the stress reached {STRESS_RANGE:g} kPa in "
                                                 f"{seg_name}, beyond the range of any granular material", "limit")
         name = model.limits[k]
         return Stopped(name, row, f"{model.name}: reached the limit '{name}' in {seg_name}", "limit")
     if out.status in (STATUS_UNDERFLOW, STATUS_SINGULAR, STATUS_NO_SOLUTION):
+        if y[6] < NEAR_LIMIT:
+            return Stopped("void_ratio", row, f"{model.name}: the void ratio reached 0 in {seg_name} (approached "
+                                              f"singularly; e = {y[6]:.1e}): no packing of grains is denser than the "
+                                              "grains themselves", "limit")
         margins = model.margins(y[7:], y[6]) if model.limits else np.zeros(0)
         if margins.size and margins.min() < NEAR_LIMIT:
             name = model.limits[int(np.argmin(margins))]

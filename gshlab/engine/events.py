@@ -1,8 +1,8 @@
 """Stop conditions and model limits: one event function G, and its root inside an accepted step; and the isotropic
 stresses a step passes through.
 
-G = max(dir·(f − value)/scale over the stop conditions, −margin over the model's limits, the engine's stress range);
-a segment ends where G turns non-negative. A step also ends where the stress deviator turns through zero (an
+G = max(dir·(f − value)/scale over the stop conditions, −margin over the model's limits, the engine's own limits:
+the stress range and a void ratio above 0); a segment ends where G turns non-negative. A step also ends where the stress deviator turns through zero (an
 undrained reversal crosses the isotropic axis mid-segment): the Lode angle is undefined there, so rate forms that
 depend on it have a kink there. Roots are located by the Illinois method on the step fraction θ, recomputing the
 step from its start to θ·h — exact for any method (the state at the root is a real step).
@@ -29,6 +29,12 @@ EventSpec = namedtuple("EventSpec", ["kind", "c1", "c2", "value", "direction", "
 #: model that gets there (e.g. a dilatant hypoplastic sand sheared undrained, whose p grows exponentially) has left
 #: the range of any element test
 STRESS_RANGE = 1.0e6
+#: the engine's limits after the model's, in the order of the event index: |σ| ≤ STRESS_RANGE, and e > 0 — no
+#: packing of grains is denser than the grains themselves, so a void ratio reaching 0 ends a run whatever the model
+#: (one that tracks e without using it included)
+ENGINE_LIMITS = ("stress_range", "void_ratio")
+#: the void ratio at which the limit "void_ratio" is met (located from above: the state written has e ≥ this)
+VOID_RATIO_ZERO = 1e-9
 MAX_ROOT_ITER = 80
 ROOT_THETA_TOL = 1e-15  # the bracket on the step fraction is closed below this
 ROOT_G_TOL = 1e-12  # an event value this close to zero (from above) is the root
@@ -43,8 +49,9 @@ KINK_TOL = 1e-6
 def event_function(cp, ev, y):
     """G = max over stop conditions dir·(f − value)/scale and model limits −margin; returns (G, index).
 
-    Index < number of stop conditions: that stop condition; then the model margins (index − nstops); the last index,
-    nstops + nmargins, is the engine's stress range (|σ| ≤ STRESS_RANGE)."""
+    Index < number of stop conditions: that stop condition; then the model margins (index − nstops); then the
+    engine's limits (ENGINE_LIMITS): nstops + nmargins the stress range (|σ| ≤ STRESS_RANGE), nstops + nmargins + 1
+    the void ratio (e > VOID_RATIO_ZERO)."""
     mid, par, flags = cp.model_id, cp.params, cp.flags
     kind, c1, c2, val, direc, scale = ev.kind, ev.c1, ev.c2, ev.value, ev.direction, ev.scale
     nmarg = ev.n_margins
@@ -91,6 +98,10 @@ def event_function(cp, ev, y):
     if g > gmax:
         gmax = g
         imax = nev + nmarg
+    g = VOID_RATIO_ZERO - e if math.isfinite(e) else 1e300
+    if g > gmax:
+        gmax = g
+        imax = nev + nmarg + 1
     return gmax, imax
 
 

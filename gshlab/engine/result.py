@@ -96,6 +96,8 @@ class Result:
     #: variant -> the rows its estimate covers, where fewer than the run's (as ``dropped_rows``)
     variant_rows: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    #: where the void ratio left the range of the run's material (gshlab.tests_lab.common.check_void_ratio), if it did
+    void_ratio_range: dict | None = None
     #: (S, E, ẋ, spin) of each segment's control as solved (gshlab.engine.driver.stacked_controls)
     controls: tuple | None = None
     #: --integrator auto: {"segment": k, "time": t} where the path turned out stiff and the run went on with the
@@ -196,4 +198,6 @@ class Result:
             d["stiff_from"] = dict(self.stiff_from)
         if self.stopped is not None:
             d["stopped"] = self.stopped.as_dict()
+        if self.void_ratio_range is not None:
+            d["void_ratio_range"] = dict(self.void_ratio_range)
         return d

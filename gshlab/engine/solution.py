@@ -96,10 +96,13 @@ class ScipyPiece:
         tau = np.clip(t - self.offset, self.sol.t_min, self.sol.t_max)
         if not derivative:
             return np.asarray(self.sol(tau)).T
-        # OdeSolution has no derivative: a central difference of its interpolant, one-sided at the ends
-        span = self.sol.t_max - self.sol.t_min
-        d = 1e-7 * max(span, 1e-300)
-        lo, hi = np.maximum(tau - d, self.sol.t_min), np.minimum(tau + d, self.sol.t_max)
+        # OdeSolution has no derivative: a central difference of its interpolant inside the step (one-sided at the
+        # step's ends), 1e-4 of the step wide: the interpolant is a polynomial there
+        ts = np.asarray(self.sol.ts, float)
+        k = np.clip(np.searchsorted(ts, tau, side="right") - 1, 0, len(ts) - 2)
+        a, b = ts[k], ts[k + 1]
+        d = 1e-4 * (b - a)
+        lo, hi = np.maximum(tau - d, a), np.minimum(tau + d, b)
         return (np.asarray(self.sol(hi)) - np.asarray(self.sol(lo))).T / (hi - lo)[:, None]
 
     def knots(self) -> np.ndarray:

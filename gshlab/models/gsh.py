@@ -454,7 +454,7 @@ def margins(mid, par, flags, e, q, out):
         ec = par[GSH_PAR.e_close]
         out[3] = min(el - es, es - ec) / (el - ec)
     else:
-        out[3] = min(KJ_E_MAX - es, 1.0 + es) / KJ_E_MAX
+        out[3] = (KJ_E_MAX - es) / KJ_E_MAX
 
 
 # ---------------------------------------------------------------------------------------------- Python level
@@ -734,7 +734,9 @@ class GSH(Model):
     # carries atmospheric pressure isotropically (α = 0); stability = (2ξΔ² − u_s²)/(2ξΔ² + u_s²), the sign of
     # 1 − u_s²/(2ξΔ²) bounded to [−1, 1] (0 on the cone, where det M = 0: Coulomb yield / energetic instability);
     # tension = smallest principal stress/|σ| (the cone holds tension only for ξ < 4/3); void_ratio = distance to
-    # the ends of the active void-ratio law, relative to its range.
+    # the end of the active void-ratio law relative to its range: e = 2.17, where A ∝ (2.17 − e)² vanishes (PHYSICS
+    # §G4), or with ext_density_B the packing range (e_close, e_loose). (e reaching 0 ends every model's run: the
+    # engine's own limit of the same name, gshlab.engine.events.ENGINE_LIMITS.)
     limits = ("delta", "stability", "tension", "void_ratio")
     spin_effect = "convective"
     #: the limit surfaces of :meth:`limit_surfaces` (gshlab yield's ``surface`` column)
@@ -779,8 +781,8 @@ class GSH(Model):
         if (self.flags & _F_EXTB) and not self.params["e_close"] < e0 < self.params["e_loose"]:
             raise InputError(f"e0 = {e0:g} is outside the packing range (e_close, e_loose) = "
                              f"({self.params['e_close']:g}, {self.params['e_loose']:g}) of ext_density_B")
-        if not -1.0 < e0 < KJ_E_MAX:
-            raise InputError(f"e0 = {e0:g} is outside the range (-1, 2.17) of the GSH void-ratio law")
+        if not 0.0 < e0 < KJ_E_MAX:
+            raise InputError(f"e0 = {e0:g} is outside the range (0, 2.17) of the GSH void-ratio law")
         sig = np.asarray(sigma0, dtype=float)
         p = (sig[0] + sig[1] + sig[2]) / 3.0
         if not p > 0.0:

@@ -535,7 +535,11 @@ def lab_figure(test, run, df, tables, settings):
         shear = plot.shear_frame(run) if test.name == "run" else None
         if shear is not None:
             return plot.shear_figure(shear, title, legend, stops)
-        return plot.axisym_figure(df, title, limit_lines(run), legend, table, stops)
+        turns = None
+        if getattr(run, "numbers", None) == "triaxial":
+            turns = {r.model.label: (v["p_pt"], v["q_pt"]) for r in run.results
+                     for v in [run.numbers_of(r)[0]] if "p_pt" in v}
+        return plot.axisym_figure(df, title, limit_lines(run), legend, table, stops, turns)
     if kind == "oedometer":
         return plot.oedometer_figure(df, title, legend, table, stops)
     if kind == "cyclic":

@@ -94,13 +94,12 @@ TRIAXIAL = {"drained": True, "compression": True, "p0": 100.0, "axial_strain": 0
 def _measure(model: str, material: str, e0: float, voids, reference) -> dict:
     """One row of the reproduction table (moduli in MPa, strains as fractions); ``voids``: the sand's range."""
     from .. import api
-    from ..tests_lab.metrics import triaxial_numbers
 
     kw = {"model": model, "material": material, "e0": e0}
     mod = api.moduli(sigma_v=MODULI_P, sigma_h=MODULI_P, **kw)
     oed = api.oedometer(**OEDOMETER, **kw)
     tx = api.triaxial(**TRIAXIAL, **kw)
-    numbers, _ = triaxial_numbers({c: tx[c].to_numpy() for c in tx.columns})
+    numbers = tx.attrs["gshlab"]["runs"][0]["metrics"]  # located on the run's solution
     stopped = tx.attrs["gshlab"].get("stopped")
     loaded = oed.sig_a.iloc[-1] >= OEDOMETER["sigma_max"] * (1.0 - 1e-6)  # to the tolerance of the stress control
     left = voids.departure(tx.e, tx.p) if voids else None

@@ -220,7 +220,8 @@ def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
         st, reason, _ = status.get(name, (STATUS_OK, "", ""))
         row = {"model": name, "status": st, "reason": reason}
         rows = models == name
-        row.update(test.headline({c: v[rows] for c, v in columns.items()}))
+        located = getattr(run, "numbers", None) and getattr(r, "solution", None) is not None
+        row.update(test.headline(r if located else {c: v[rows] for c, v in columns.items()}))
         stats = getattr(r, "stats", None)
         if stats is not None:
             row.update(steps=stats.steps, rhs_evals=stats.rhs_evals, error_estimate=stats.error_estimate,

@@ -386,6 +386,16 @@ class LabRun:
     results: list = field(default_factory=list)  # gshlab.engine.result.Result
     options: dict = field(default_factory=dict)
     scene: str | None = None
+    #: the lab test whose numbers (gshlab.tests_lab.metrics.NUMBERS) each run's are, located on its kept solution
+    #: (None: a test read off its rows — cycles, run files)
+    numbers: str | None = None
+
+    def numbers_of(self, result) -> tuple[dict, dict]:
+        """(values, missing) of :attr:`numbers` for one of the runs (computed once; summary line, comparison table,
+        sweep summary and metadata all read these)."""
+        from .metrics import numbers
+
+        return numbers(self.numbers, result)
 
     def frame(self):
         """One long table. Columns that not every model defines (model-state columns such as rho_h) are left out
@@ -474,8 +484,8 @@ class LabRun:
             "rhs_evals": sum(r.stats.rhs_evals for r in rs),
             "seconds": sum(r.stats.seconds for r in rs),
             "options": self.options,
-            "runs": [dict(r.metadata(), material=getattr(r.model, "material", None), start=_start_meta(r.start))
-                     for r in rs],
+            "runs": [dict(r.metadata(), material=getattr(r.model, "material", None), start=_start_meta(r.start),
+                          **self._numbers_meta(r)) for r in rs],
         }
         stops = self.stopped
         if stops:
@@ -486,6 +496,17 @@ class LabRun:
         return meta
 
 
+    def _numbers_meta(self, r) -> dict:
+        """A run's numbers for its metadata entry: ``metrics`` {name: value}, ``metrics_missing`` {name: why} and
+        ``metrics_located`` (true: located on the run's solution, false: read off its rows)."""
+        if self.numbers is None:
+            return {}
+        values, missing = self.numbers_of(r)
+        return {"metrics": {k: (bool(v) if isinstance(v, bool) else float(v)) for k, v in values.items()},
+                "metrics_missing": dict(missing), "metrics_located": r.solution is not None,
+                "metrics_rows": len(r.t)}
+
+
 def _start_meta(start: Start) -> dict:
     """The start of a run: the stress (Mandel and its p, q), the void ratio, the model-specific start options."""
     sig = np.asarray(start.sigma, dtype=float)
@@ -494,11 +515,14 @@ def _start_meta(start: Start) -> dict:
             "e0": start.e0, **{k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in start.options.items()}}
 
 
-def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_for=None, extra=None) -> LabRun:
+def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_for=None, extra=None,
+            numbers: str | None = None) -> LabRun:
     """Build every model of the run, its path and start state, check them all, then simulate each.
 
     ``path_for(model) -> Path`` (paths rarely depend on the model); ``start_for(model, material) -> Start`` (default:
-    :func:`start_state` from p0/sigma0/e0/h0); ``extra(result) -> {column: array}`` adds lab columns (u_pore, ...).
+    :func:`start_state` from p0/sigma0/e0/h0); ``extra(result) -> {column: array}`` adds lab columns (u_pore, ...);
+    ``numbers``: the lab test whose numbers the runs have (:data:`gshlab.tests_lab.metrics.NUMBERS`): the runs then
+    keep their continuous solutions, and the numbers are located on them.
     Nothing runs before every model, path and start is known to be valid: bad input never follows partial output.
     """
     models, material = build_models(values, scene)
@@ -514,7 +538,7 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
     if _COUNT_ROWS.get():
         raise RowCount(rows, mem)
     refuse_rows(rows, mem, values)
-    run = LabRun(command, options=jsonable_options(values), scene=scene)
+    run = LabRun(command, options=jsonable_options(values), scene=scene, numbers=numbers)
     auto = EffectChoice.parse(values.get("effects")).is_auto
     budget = values.get("max_seconds")
     deadline = None if budget is None else time.monotonic() + budget
@@ -522,9 +546,10 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
         left = None if deadline is None else max(deadline - time.monotonic(), 1e-9)
         with blaming_given_parameters(values, model):
             res = simulate(model, path, start, integrator=values["integrator"], tol=values["tol"],
-                           max_steps=values["max_steps"], max_seconds=left)
+                           max_steps=values["max_steps"], max_seconds=left, keep_solution=numbers is not None)
         if extra is not None:
             res.extra.update(extra(res))
+            res.lab_columns = extra
         check_void_ratio(res, getattr(model, "material", None))
         if _AUDIT.get():
             interpreted = not jit.consider_switch()  # the audit's kernels: compiled where the run has found it pays
@@ -604,31 +629,58 @@ def counting_rows():
         _COUNT_ROWS.reset(token)
 
 
-def check_void_ratio(res, material: str | None) -> None:
-    """Warn once (``res.warnings``, stderr) where the run's void ratio leaves the range of ``material``
-    (:class:`gshlab.materials.VoidRatioRange`), naming the bound, the first row outside and the one furthest out.
+#: what a run does where the void ratio leaves its material's range (for a model without bounds of its own): it warns
+#: (stderr, ``warnings``, the JSON's ``runs[].void_ratio_range``, the summary line) and goes on
+VOID_RATIO_POLICY = "warning"
 
-    vw stops at e_d and e_i itself (limits ``e_below_ed``, ``e_above_ei``); GSH's void-ratio law and Kolymbas's
-    equation go on outside them, where their numbers no longer describe the sand: a warning, not a limit."""
+
+def check_void_ratio(res, material: str | None) -> None:
+    """Where the run's void ratio leaves the range of ``material`` (:class:`gshlab.materials.VoidRatioRange`):
+    warn once (``res.warnings``, stderr) naming the bound, where it is crossed and the state furthest out, and record
+    it as ``res.void_ratio_range`` (the JSON's ``runs[].void_ratio_range``).
+
+    The policy (VOID_RATIO_POLICY) is the same for every model without density bounds of its own — GSH's void-ratio
+    law and Kolymbas's equation go on outside the range, where their numbers no longer describe the sand: a warning,
+    not a limit. vw has bounds of its own, e_d and e_i (limits ``e_below_ed``, ``e_above_ei``), and is held to them.
+    The crossing is located on the run's solution where it kept one (else at the first row outside)."""
     import sys
 
+    from .metrics import Curve
+
     voids = get_material(material).void_ratio_range if material else None
-    if voids is None or len(res.void_ratio) == 0:
+    if voids is None or len(res.void_ratio) == 0 or {"e_below_ed", "e_above_ei"} & set(res.model.limits):
         return
     e, p = res.void_ratio, res.stress[:, :3].mean(axis=1)
     out = voids.departure(e, p)
     if out is None:
         return
-    k, side, far = out
-    bound = voids.at(p)[side]
+    k, side, _ = out
     name = voids.names[side]
-    where = "at the start" if k == 0 else f"at row {k} (eps_a = {res.strain[k, 0]:.4g})"
-    further = "" if far == k else (f", furthest out at e = {e[far]:.4f} ({name} = {bound[far]:.4f}, "
-                                   f"p = {p[far]:.4g} kPa)")
+    sign = -1.0 if side == 0 else 1.0
+
+    def excess(s):  # > 0 outside, on this side
+        return sign * (s["e"] - voids.at(s["p"])[side])
+
+    curve = Curve(res.columns(), res)
+    t_out = curve.crossing(excess, 0.0) if k > 0 else curve.start
+    t_far, _ = curve.extreme(excess)
+    at, far = curve.at(t_out), curve.at(t_far)
+    res.void_ratio_range = {
+        "policy": VOID_RATIO_POLICY, "material": material, "bound": name, "side": "below" if side == 0 else "above",
+        "located": curve.located,
+        "leaves": {c: float(at[c][0]) for c in ("eps_a", "e", "p")} | {"bound": float(voids.at(at["p"])[side][0])},
+        "furthest": {c: float(far[c][0]) for c in ("eps_a", "e", "p")} | {"bound": float(voids.at(far["p"])[side][0])}}
+    where = "at the start" if k == 0 else f"at eps_a = {at['eps_a'][0]:.4g}"
+    lo = res.void_ratio_range["leaves"]
+    fo = res.void_ratio_range["furthest"]
+    further = ("" if t_far == t_out else f", furthest out at e = {fo['e']:.4f} ({name} = {fo['bound']:.4f}, "
+                                         f"p = {fo['p']:.4g} kPa, eps_a = {fo['eps_a']:.4g})")
+    state = (f"e = {lo['e']:.4f} {'<' if side == 0 else '>'} {name} = {lo['bound']:.4f}" if k == 0 else
+             f"e = {name} = {lo['e']:.4f}")
     res.warnings.append(
-        f"{res.model.label}: the void ratio leaves the range of material {material} {where}: e = {e[k]:.4f} "
-        f"{'<' if side == 0 else '>'} {name} = {bound[k]:.4f} at p = {p[k]:.4g} kPa{further}; beyond it the "
-        f"parameters do not describe this material (gshlab materials {material}: void-ratio range)")
+        f"{res.model.label}: the void ratio leaves the range of material {material} {where}: {state} at "
+        f"p = {lo['p']:.4g} kPa{further}; beyond it the parameters do not describe this material (a warning: the run "
+        f"goes on; gshlab materials {material}: void-ratio range)")
     print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
 
 

@@ -2,16 +2,16 @@
 
 Each comparison is its test with one more output, the metrics table (:func:`gshlab.tests_lab.metrics.compare_metrics`:
 one row per metric and model, with the difference to the first model; the probes' G0 and limit angles at the start
-state included); the triaxial and the monotonic DSS comparisons refine the path at small strain so that the secant
-stiffness at 1e-5 is resolved.
+state included): the same path, the same runs and the same numbers as the test itself (located on each run's
+solution, the secant stiffness at 1e-5 included).
 """
 from __future__ import annotations
 
 from .cyclic import CYCLIC
-from .dss import DSS, run as _dss_run
+from .dss import DSS
 from .oedometer import OEDOMETER
 from .options import Option
-from .triaxial import TRIAXIAL, _run as _triaxial_run
+from .triaxial import TRIAXIAL
 
 METRICS_OPTION = Option("metrics", "path", None, "write the comparison table here (CSV: one row per metric and "
                         "model, with the difference to the first model; - = stdout)", metavar="PATH", output=True)
@@ -32,10 +32,8 @@ def _compare(base, summary: str, **changes):
 
 
 COMPARE = {
-    "triaxial": _compare(TRIAXIAL, "Triaxial test for several models (small strains refined for the stiffness at "
-                                   "1e-5).", run=lambda values, command: _triaxial_run(values, command, True)),
+    "triaxial": _compare(TRIAXIAL, "Triaxial test for several models."),
     "oedometer": _compare(OEDOMETER, "Oedometer for several models."),
     "cyclic": _compare(CYCLIC, "Cyclic test for several models (the small-amplitude story: --model vw,vw+igs,gsh)."),
-    "dss": _compare(DSS, "Direct simple shear for several models (monotonic shear refined at small strain for the "
-                         "stiffness at 1e-5).", run=lambda values, command: _dss_run(values, command, True)),
+    "dss": _compare(DSS, "Direct simple shear for several models."),
 }

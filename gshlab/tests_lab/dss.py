@@ -164,18 +164,13 @@ def _stress_segment(drained: bool, tau_from: float, tau_to: float, rate: float, 
                    spin=_spin(gamma_rate), name=name)
 
 
-def monotonic_path(drained=True, gamma_max=0.2, points=100, rate=RATE.default, refine_small=False):
-    """Shear from γ = 0 to gamma_max; ``refine_small`` splits off 0 → 1e-5 → 1e-3 with their own output points
-    (the stiffness at small strain; the path is the same)."""
+def monotonic_path(drained=True, gamma_max=0.2, points=100, rate=RATE.default):
+    """Shear from γ = 0 to gamma_max in one segment (its numbers, the stiffness at small strain included, are located
+    on the run's solution: gshlab.tests_lab.metrics)."""
     from ..engine.path import Path
 
     kind = f"{'drained' if drained else 'undrained'} simple shear"
-    marks = [m for m in (1e-5, 1e-3) if refine_small and m < 0.5 * gamma_max] + [float(gamma_max)]
-    segs, done = [], 0.0
-    for k, mark in enumerate(marks):
-        segs.append(_strain_segment(drained, mark - done, rate, int(points) if k == len(marks) - 1 else 10, kind))
-        done = mark
-    return Path(segs, name=kind)
+    return Path([_strain_segment(drained, float(gamma_max), rate, int(points), kind)], name=kind)
 
 
 def strain_cycles_path(drained=False, amplitude=1e-3, cycles=10, points_per_cycle=40, rate=RATE.default):
@@ -208,10 +203,10 @@ def stress_cycles_path(drained=False, tau_amplitude=10.0, cycles=10, points_per_
                                                   "cycles")
 
 
-def dss_path(values: dict, refine_small: bool = False):
+def dss_path(values: dict):
     control = control_of(values)
     if control == "monotonic":
-        return monotonic_path(values["drained"], values["gamma_max"], values["points"], values["rate"], refine_small)
+        return monotonic_path(values["drained"], values["gamma_max"], values["points"], values["rate"])
     if control == "strain":
         return strain_cycles_path(values["drained"], values["gamma_amplitude"], values["cycles"],
                                   values["points_per_cycle"], values["rate"])
@@ -302,17 +297,18 @@ def _end_at_gamma_max(res, gamma_max: float):
                    extra={k: v[:n] for k, v in res.extra.items()}, stopped=stop)
 
 
-def run(values: dict, command: str, refine_small: bool = False):
+def run(values: dict, command: str):
     from .common import run_lab, start_state
 
     scene = scene_of(values)
     sv, sh, how = start_stresses(values, scene)
-    path = dss_path(values, refine_small)
+    path = dss_path(values)
     start = dict(values, sigma0=(sv, sh))
     undrained = not values["drained"]
     lab = run_lab(values, lambda m: path, command=command, scene=scene,
                   start_for=lambda m, material: start_state(start, m, material),
-                  extra=lambda res: dss_columns(res, undrained))
+                  extra=lambda res: dss_columns(res, undrained),
+                  numbers=None if values["cyclic"] else "dss")
     if control_of(values) == "stress":
         lab.results = [_end_at_gamma_max(r, values["gamma_max"]) for r in lab.results]
     # the metadata records what ran: the start and the amplitude resolved from the options given
@@ -380,12 +376,13 @@ def describe(run) -> tuple[str, dict]:
     return f"{what}; σ_v0 = {o['sigma_v']:g} kPa, K0 = {o['k0']:.3g}", legend
 
 
-def summary_line(g) -> str:
+def summary_line(g, result=None) -> str:
     """The line a user reads first for one model's rows: peak τ and mobilised friction, the end, and for cycles the
-    cycles to liquefaction."""
+    cycles to liquefaction; ``result``: the run, whose kept solution the numbers are located on (else the rows)."""
     from .metrics import GAMMA_DA_LIQUEFIED, RU_LIQUEFIED, dss_headline
 
-    h = dss_headline({c: g[c].to_numpy() for c in g.columns if g[c].dtype.kind in "fiub"})
+    h = dss_headline(result if result is not None else
+                     {c: g[c].to_numpy() for c in g.columns if g[c].dtype.kind in "fiub"})
     line = (f"{g['model'].iloc[0]:>12}  |τ|_max {h['tau_max']:9.2f} kPa at γ {100 * h['gamma_at_tau_max']:.4g} %  "
             f"φ_mob,max {h['phi_mob_max_deg']:5.2f}°  σ_v_end {h['sig_v_end']:9.2f} kPa  e_end {h['e_end']:.4f}")
     if "N_liq" in h:

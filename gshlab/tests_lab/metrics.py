@@ -47,6 +47,12 @@ import numpy as np
 from .units import UNITS
 
 SMALL_STRAIN = 1e-5
+#: a largest value that the curve keeps to within this (relative) over at least PLATEAU_SPAN of the path, to its
+#: end, is a plateau: its strain is where the curve first comes within PLATEAU of it
+PLATEAU = 1e-4
+PLATEAU_SPAN = 0.1
+#: points at which each step's continuous extension is sampled before a number is located on it
+SAMPLES_PER_STEP = 4
 
 
 def _frame(g):
@@ -57,9 +63,145 @@ def _frame(g):
     return df if "model" in df else df.assign(model="")
 
 
-def headline(test: str, g: dict) -> dict:
+def _numeric(g) -> dict:
+    cols = {c: g[c].to_numpy() for c in g.columns} if hasattr(g, "columns") else dict(g)
+    return {k: np.asarray(v, dtype=float) for k, v in cols.items() if np.asarray(v).dtype.kind in "fiub"}
+
+
+class Curve:
+    """One model's curve as its numbers are read off it: the output rows and, where the run kept it, its continuous
+    solution (:mod:`gshlab.engine.solution`, the steps' continuous extensions the rows were filled from).
+
+    With a solution every number is **located**: the curve is sampled at SAMPLES_PER_STEP points of every step, and a
+    crossing, largest or smallest value found among the samples is refined on the solution itself (Brent's root
+    finder or minimiser inside the samples' bracket) — it is the same whatever the output rows. Without one (a table
+    read back, an integrator that keeps none, a cyclic test) the same definitions are applied to the rows, with
+    linear interpolation between them. A place on the curve is a time t of the run (a row position without a
+    solution); :meth:`at` gives every column there.
+    """
+
+    def __init__(self, rows, result=None):
+        self.rows = _numeric(rows)
+        self.result = result if result is not None and getattr(result, "solution", None) is not None else None
+        n = len(next(iter(self.rows.values())))
+        if self.result is None:
+            self.ts = np.arange(n, dtype=float)
+            self.s = self.rows
+        else:
+            knots = self.result.solution.knots()
+            frac = np.arange(SAMPLES_PER_STEP) / SAMPLES_PER_STEP
+            self.ts = np.append((knots[:-1, None] + np.diff(knots)[:, None] * frac).ravel(), knots[-1])
+            self.s = self.at(self.ts)
+
+    @classmethod
+    def of(cls, g):
+        """The curve of a run's result (its rows and solution) or of a table of one model's rows."""
+        if hasattr(g, "columns_at"):
+            return cls(g.columns(), g)
+        return g if isinstance(g, Curve) else cls(g)
+
+    @property
+    def located(self) -> bool:
+        return self.result is not None
+
+    @property
+    def start(self) -> float:
+        return float(self.ts[0])
+
+    @property
+    def end(self) -> float:
+        return float(self.ts[-1])
+
+    def at(self, t) -> dict:
+        """Every column at the places t."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.located:
+            return _numeric(self.result.columns_at(t))
+        return {k: np.interp(t, self.ts, v) for k, v in self.rows.items()}
+
+    def value(self, fn, t) -> float:
+        return float(np.asarray(fn(self.at(t)))[0])
+
+    def extreme(self, fn, sign: float = 1.0) -> tuple[float, float]:
+        """(t, fn there) where ``fn`` (of the columns) is largest (``sign`` +1) or smallest (−1)."""
+        v = sign * np.asarray(fn(self.s), dtype=float)
+        k = int(np.argmax(v))
+        t, best = float(self.ts[k]), float(v[k])
+        lo, hi = self.ts[max(k - 1, 0)], self.ts[min(k + 1, len(self.ts) - 1)]
+        if self.located and hi > lo:
+            from scipy.optimize import minimize_scalar
+
+            r = minimize_scalar(lambda x: -sign * self.value(fn, x), bounds=(lo, hi), method="bounded",
+                                options={"xatol": 1e-12 * (hi - lo), "maxiter": 200})
+            if -r.fun > best:
+                t, best = float(r.x), float(-r.fun)
+        return t, sign * best
+
+    def crossing(self, fn, level: float, after: float | None = None) -> float | None:
+        """The first t (from ``after``, default the start) where ``fn`` reaches ``level`` from below, or None."""
+        v = np.asarray(fn(self.s), dtype=float) - level
+        ok = self.ts >= (self.start if after is None else after)
+        hit = np.flatnonzero(ok & (v >= 0.0))
+        if not len(hit):
+            return None
+        k = int(hit[0])
+        if k == 0 or not ok[k - 1]:
+            return float(self.ts[k])
+        lo, hi = float(self.ts[k - 1]), float(self.ts[k])
+        if not self.located:
+            return lo + (hi - lo) * -v[k - 1] / (v[k] - v[k - 1])
+        from scipy.optimize import brentq
+
+        return float(brentq(lambda x: self.value(fn, x) - level, lo, hi, xtol=1e-13 * (hi - lo) + 1e-300,
+                            rtol=4 * np.finfo(float).eps))
+
+    def peak(self, fn) -> dict:
+        """The peak of ``fn`` ≥ 0: its largest value and where it is reached — where it is largest, or on a
+        plateau (the curve stays within PLATEAU of it from there to the end, over at least PLATEAU_SPAN of the path)
+        where the curve first comes within PLATEAU of it. ``rising``: the largest value is the curve's end."""
+        t_max, v_max = self.extreme(fn)
+        out = {"t": t_max, "value": v_max, "plateau": False, "rising": False}
+        band = v_max * (1.0 - PLATEAU)
+        t_in = self.crossing(fn, band) if v_max > 0.0 else None
+        if t_in is not None and self.end - t_in >= PLATEAU_SPAN * (self.end - self.start):
+            later = np.asarray(fn(self.s), dtype=float)[self.ts > t_in]
+            if np.all(later >= band) and fn(self.at(self.end))[0] >= band:
+                return dict(out, t=t_in, plateau=True)
+        out["rising"] = t_max >= self.end
+        return out
+
+    def turn(self, fn, floor: float) -> float | None:
+        """The first minimum of ``fn`` after a fall that it rises from: where its fall ends and it rises (changes
+        of less than ``floor`` count as none; a rise before any fall is passed over), or None."""
+        v = np.asarray(fn(self.s), dtype=float)
+        low = None
+        for i, d in enumerate(np.diff(v)):
+            if d < -floor:
+                low = i + 1
+            elif d > floor and low is not None:
+                if not self.located:
+                    return float(self.ts[low])
+                from scipy.optimize import minimize_scalar
+
+                lo, hi = self.ts[low - 1], self.ts[min(low + 1, len(self.ts) - 1)]
+                r = minimize_scalar(lambda x: self.value(fn, x), bounds=(lo, hi), method="bounded",
+                                    options={"xatol": 1e-12 * (hi - lo), "maxiter": 200})
+                return float(r.x) if r.fun < v[low] else float(self.ts[low])
+        return None
+
+    def strain_rates(self):
+        """(places, strain rates (n, 6)) to read slopes from: on a solution its derivative at the samples; on rows
+        the differences of neighbouring rows, at the later row."""
+        if self.located:
+            return self.ts, self.result.solution(self.ts, derivative=True)[:, :6]
+        eps = np.column_stack([self.rows[f"eps_{i}"] for i in ("11", "22", "33")]) if "eps_11" in self.rows else \
+            np.column_stack([self.rows["eps_a"], self.rows["eps_r"], self.rows["eps_r"]])
+        return self.ts[1:], np.diff(eps, axis=0)
+
+
+def headline(test: str, g) -> dict:
     """The headline numbers of one model's curve at one point (the sweep summary's columns; the summary line prints
-    some of them); ``g``: column -> numpy array of that model's rows."""
+    some of them); ``g``: the run's result (numbers located on its solution) or column -> numpy array of its rows."""
     if test == "dss":
         return dss_headline(g)
     if test == "envelope":
@@ -68,21 +210,22 @@ def headline(test: str, g: dict) -> dict:
                 "response_max": float(r.max()), "alpha_at_max": float(a[r.argmax()]),
                 "dp_min": float(g["dp"].min()), "dp_max": float(g["dp"].max()),
                 "dq_min": float(g["dq"].min()), "dq_max": float(g["dq"].max())}
-    q = g["q"]
-    k = int(q.argmax())
-    row = {"rows": len(q), "eps_a_end": float(g["eps_a"][-1]), "q_max": float(q[k]),
-           "eps_a_at_q_max": float(g["eps_a"][k]), "q_min": float(q.min()), "q_end": float(q[-1]),
-           "p_end": float(g["p"][-1]), "eps_v_end": float(g["eps_v"][-1]), "e_end": float(g["e"][-1]),
-           "eta_max": float(g["eta"].max())}
-    if "u_pore" in g:
-        row["u_pore_end"] = float(g["u_pore"][-1])
-        row["u_pore_max"] = float(g["u_pore"].max())
-    if "K0" in g:
-        row["K0_end"] = float(g["K0"][-1])
-    if "cycle" in g:
-        row["cycles_done"] = int(g["cycle"][-1])
+    c = Curve.of(g)
+    rows = c.rows
+    t_max, q_max = c.extreme(lambda s: s["q"])
+    row = {"rows": len(rows["q"]), "eps_a_end": float(rows["eps_a"][-1]), "q_max": q_max,
+           "eps_a_at_q_max": c.value(lambda s: s["eps_a"], t_max), "q_min": c.extreme(lambda s: s["q"], -1.0)[1],
+           "q_end": float(rows["q"][-1]), "p_end": float(rows["p"][-1]), "eps_v_end": float(rows["eps_v"][-1]),
+           "e_end": float(rows["e"][-1]), "eta_max": c.extreme(lambda s: s["eta"])[1]}
+    if "u_pore" in rows:
+        row["u_pore_end"] = float(rows["u_pore"][-1])
+        row["u_pore_max"] = c.extreme(lambda s: s["u_pore"])[1]
+    if "K0" in rows:
+        row["K0_end"] = float(rows["K0"][-1])
+    if "cycle" in rows:
+        row["cycles_done"] = int(rows["cycle"][-1])
     if test in NUMBERS:
-        row.update(NUMBERS[test](g)[0])
+        row.update((numbers(test, g) if hasattr(g, "columns_at") else NUMBERS[test](c))[0])
     return row
 
 
@@ -98,94 +241,112 @@ def stress_ratio(g) -> np.ndarray:
     return np.where(p > 0, q / np.where(p > 0, p, 1.0), 0.0)
 
 
+def _abs_ratio(s):
+    return np.abs(stress_ratio(s))
+
+
 def peak_row(g) -> int:
-    """The row of the largest stress ratio |η| (the peak of a triaxial test)."""
+    """The row of the largest stress ratio |η| (the peak of a triaxial test, read off rows)."""
     return int(np.argmax(np.abs(stress_ratio(g))))
 
 
 def phase_transformation(g) -> int | None:
-    """The row of the phase transformation of an undrained test: the row where p′ stops falling, the first time it
-    then rises along the loading (dp′/d|ε_a| changes sign from − to +; differences below 1e-9 p0 count as none), or
-    None (p′ falls to the end, or rises from the start)."""
-    p = np.asarray(g["p"], float)
-    dp = np.diff(p)
-    floor = 1e-9 * max(abs(float(p[0])), 1e-300) if len(p) else 0.0
-    stopped = None  # the row where the last fall ended
-    for i, d in enumerate(dp):
-        if d < -floor:
-            stopped = i + 1
-        elif d > floor:
-            return stopped  # None: p′ rose before it ever fell (no contractive branch, no transformation)
-    return None
+    """The row of the phase transformation of an undrained test read off rows (module docstring), or None."""
+    c = Curve(g)
+    t = c.turn(lambda s: s["p"], 1e-9 * max(abs(float(c.rows["p"][0])), 1e-300))
+    return None if t is None else int(t)
 
 
-def _secant_at(strain, stress, at: float):
-    """|stress − stress0|/at interpolated at |strain| = at, or None where no output row lies in (0, at]."""
-    x = np.abs(np.asarray(strain, float))
-    y = np.abs(np.asarray(stress, float) - float(stress[0]))
-    if not (x.max() >= at and np.any((x > 0) & (x <= at))):
+def _secant(c: Curve, strain: str, stress: str, at: float):
+    """|stress − stress0|/at where |strain| first reaches ``at``, or None where the curve does not resolve it (rows:
+    none in (0, at])."""
+    x = np.abs(c.rows[strain])
+    if not (x.max() >= at and (c.located or np.any((x > 0) & (x <= at)))):
         return None
-    return float(np.interp(at, x, y)) / at
+    t = c.crossing(lambda s: np.abs(s[strain]), at)
+    return abs(c.value(lambda s: s[stress], t) - float(c.rows[stress][0])) / at
 
 
 def triaxial_numbers(g) -> tuple[dict, dict]:
-    """The numbers of one model's triaxial curve (module docstring)."""
-    q, ea, ev = (np.asarray(g[c], float) for c in ("q", "eps_a", "eps_v"))
-    eta = stress_ratio(g)
-    k = peak_row(g)
-    out = {"phi_peak_deg": phi_from_eta(eta[k]), "eta_peak": float(eta[k]), "eps_a_peak": float(ea[k]),
-           "q_peak": float(q[k]), "phi_end_deg": phi_from_eta(eta[-1]), "eta_end": float(eta[-1])}
+    """The numbers of one model's triaxial curve (module docstring); ``g``: its result or its rows."""
+    c = Curve.of(g)
+    rows = c.rows
+    pk = c.peak(_abs_ratio)
+    at = c.at(pk["t"])
+    eta_peak = math.copysign(pk["value"], float(stress_ratio(at)[0]) or 1.0)
+    out = {"phi_peak_deg": phi_from_eta(eta_peak), "eta_peak": eta_peak, "eps_a_peak": float(at["eps_a"][0]),
+           "q_peak": float(at["q"][0]), "phi_end_deg": phi_from_eta(float(stress_ratio(rows)[-1])),
+           "eta_end": float(stress_ratio(rows)[-1]), "peak_plateau": bool(pk["plateau"]),
+           "peak_rising": bool(pk["rising"])}
+    out["q_max"], out["q_min"] = c.extreme(lambda s: s["q"])[1], c.extreme(lambda s: s["q"], -1.0)[1]
     missing = {}
-    dq = np.abs(q - q[0])
-    if dq.max() > 0:
-        i = int(np.argmax(dq >= 0.5 * dq.max()))
-        x = float(np.interp(0.5 * dq.max(), dq[max(i - 1, 0):i + 1], np.abs(ea[max(i - 1, 0):i + 1])))
+    q0 = float(rows["q"][0])
+
+    def dq(s):
+        return np.abs(s["q"] - q0)
+
+    _, dq_max = c.extreme(dq)
+    if dq_max > 0:
+        t50 = c.crossing(dq, 0.5 * dq_max)
+        x = abs(c.value(lambda s: s["eps_a"], t50))
         if x > 0:
-            out["E50"] = 0.5 * float(dq.max()) / x
+            out["E50"] = 0.5 * dq_max / x
     if "E50" not in out:
         missing["E50"] = "q did not change"
-    e_small = _secant_at(ea, q, SMALL_STRAIN)
+    e_small = _secant(c, "eps_a", "q", SMALL_STRAIN)
     if e_small is None:
         missing["E_sec_1e-5"] = "no output row at |ε_a| ≤ 1e-5 (compare triaxial refines the path there)"
     else:
         out["E_sec_1e-5"] = e_small
-    if "u_pore" in g:
-        u = np.asarray(g["u_pore"], float)
-        out.update(p_min=float(np.min(g["p"])), u_pore_max=float(u.max()))
-        j = phase_transformation(g)
-        if j is None:
+    if "u_pore" in rows:
+        out.update(p_min=c.extreme(lambda s: s["p"], -1.0)[1], u_pore_max=c.extreme(lambda s: s["u_pore"])[1])
+        t = c.turn(lambda s: s["p"], 1e-9 * max(abs(float(rows["p"][0])), 1e-300))
+        if t is None:
             for name in ("q_pt", "p_pt", "eps_a_pt"):
                 missing[name] = "no phase transformation: p′ did not fall and then rise"
         else:
-            out.update(q_pt=float(q[j]), p_pt=float(g["p"][j]), eps_a_pt=float(ea[j]))
+            pt = c.at(t)
+            out.update(q_pt=float(pt["q"][0]), p_pt=float(pt["p"][0]), eps_a_pt=float(pt["eps_a"][0]))
     else:
-        out.update(eps_v_peak=float(ev[k]), eps_v_end=float(ev[-1]))
-        da = np.abs(np.diff(ea))
+        out.update(eps_v_peak=float(at["eps_v"][0]), eps_v_end=float(rows["eps_v"][-1]))
+        _, rates = c.strain_rates()
+        da = np.abs(rates[:, 0])
         ok = da > 0
         if ok.any():
-            dil = -np.diff(ev)[ok] / da[ok]
-            out.update(dilatancy_max=float(dil.max()), dilatancy_end=float(dil[-1]))
+            dil = -rates[ok, :3].sum(axis=1) / da[ok]
+            if c.located:  # the largest dilatancy located between the samples too
+                def dilatancy(s, _c=c):
+                    d = _c.result.solution(s["time"], derivative=True)
+                    return -d[:, :3].sum(axis=1) / np.maximum(np.abs(d[:, 0]), 1e-300)
+
+                out.update(dilatancy_max=c.extreme(dilatancy)[1], dilatancy_end=float(dil[-1]))
+            else:
+                out.update(dilatancy_max=float(dil.max()), dilatancy_end=float(dil[-1]))
     return out, missing
 
 
 # ---------------------------------------------------------------------------------------------- oedometer
 def oedometer_numbers(g) -> tuple[dict, dict]:
-    """The numbers of one model's oedometer curve (module docstring)."""
-    seg = np.asarray(g["segment"])
-    sa, e, k0 = (np.asarray(g[c], float) for c in ("sig_a", "e", "K0"))
+    """The numbers of one model's oedometer curve (module docstring); ``g``: its result or its rows."""
+    c = Curve.of(g)
+    rows = c.rows
+    seg, sa, e, k0 = rows["segment"], rows["sig_a"], rows["e"], rows["K0"]
     load = seg <= 0
     out = {"K0_end_of_loading": float(k0[load][-1]), "e_at_sigma_max": float(e[load][-1])}
     missing = {}
-    s = sa[load]
-    half = s >= np.sqrt(s.min() * s.max())
-    if half.sum() >= 2 and s.max() > s.min():
-        out["Cc"] = float(-np.polyfit(np.log10(s[half]), e[load][half], 1)[0])
+    s0, s1 = float(sa[0]), float(sa[load][-1])
+    if s1 > s0 > 0.0:  # the secant over the upper half of the loading in log σ_a
+        mid = math.sqrt(s0 * s1)
+        t_mid = c.crossing(lambda s: s["sig_a"], mid)
+        out["Cc"] = -(float(e[load][-1]) - c.value(lambda s: s["e"], t_mid)) / math.log10(s1 / mid)
     else:
-        missing["Cc"] = "fewer than two loading rows in the upper half"
-    unload = seg == 1
-    if unload.sum() >= 2:
-        out["Cs"] = float(-np.polyfit(np.log10(sa[unload]), e[unload], 1)[0])
-        out["K0_end_of_unloading"] = float(k0[unload][-1])
+        missing["Cc"] = "σ_a did not rise on loading"
+    unload = np.flatnonzero(seg == 1)
+    if len(unload) >= 1:
+        first = unload[0] - 1  # the unloading starts from the last loading row
+        if sa[unload[-1]] < sa[first]:
+            out["Cs"] = -float(e[unload[-1]] - e[first]) / math.log10(sa[unload[-1]] / sa[first])
+        out["K0_end_of_unloading"] = float(k0[unload[-1]])
     return out, missing
 
 
@@ -232,7 +393,8 @@ def cycle_metrics(df):
 
 
 def cyclic_numbers(g) -> tuple[dict, dict]:
-    """The numbers of one model's cyclic curve, from its per-cycle table (module docstring)."""
+    """The numbers of one model's cyclic curve, from its per-cycle table (module docstring; read off the rows)."""
+    g = Curve.of(g).rows
     m = cycle_metrics(_frame(g))
     if not len(m):
         return {}, {"cycles_done": "no cycle in the table"}
@@ -265,25 +427,28 @@ def phi_mobilised(g) -> np.ndarray:
     return np.degrees(np.arctan2(np.asarray(g["tau"], float), np.asarray(g["sig_v"], float)))
 
 
-def dss_headline(g: dict) -> dict:
+def dss_headline(g) -> dict:
     """Monotonic: the largest |τ| and γ there, the peak mobilised friction angle, end values; cyclic: also the cycles
-    to liquefaction (N_liq 0 = not reached in the cycles run; see :func:`liquefaction`)."""
+    to liquefaction (N_liq 0 = not reached in the cycles run; see :func:`liquefaction`). ``g``: the run's result
+    (numbers located on its solution) or column -> numpy array of its rows."""
     import pandas as pd
 
-    tau, gamma = np.asarray(g["tau"]), np.asarray(g["gamma"])
-    k = int(np.argmax(np.abs(tau)))
-    row = {"rows": len(tau), "sig_v0": _start_vertical(g), "tau_max": float(abs(tau[k])), "gamma_at_tau_max":
-           float(gamma[k]), "phi_mob_max_deg": float(np.abs(phi_mobilised(g)).max()), "tau_end": float(tau[-1]),
-           "gamma_end": float(gamma[-1]), "sig_v_end": float(g["sig_v"][-1]), "sig_h_end": float(g["sig_h"][-1]),
-           "eps_v_end": float(g["eps_v"][-1]), "e_end": float(g["e"][-1])}
-    if "u_pore" in g:
-        row["u_pore_max"] = float(np.max(g["u_pore"]))
+    c = Curve.of(g)
+    rows = c.rows
+    t_tau, tau_max = c.extreme(lambda s: np.abs(s["tau"]))
+    row = {"rows": len(rows["tau"]), "sig_v0": _start_vertical(rows), "tau_max": tau_max,
+           "gamma_at_tau_max": c.value(lambda s: s["gamma"], t_tau),
+           "phi_mob_max_deg": c.extreme(lambda s: np.abs(phi_mobilised(s)))[1], "tau_end": float(rows["tau"][-1]),
+           "gamma_end": float(rows["gamma"][-1]), "sig_v_end": float(rows["sig_v"][-1]),
+           "sig_h_end": float(rows["sig_h"][-1]), "eps_v_end": float(rows["eps_v"][-1]), "e_end": float(rows["e"][-1])}
+    if "u_pore" in rows:
+        row["u_pore_max"] = c.extreme(lambda s: s["u_pore"])[1]
         row["r_u_max"] = row["u_pore_max"] / row["sig_v0"]
-    if "cycle" in g:
-        liq = liquefaction(pd.DataFrame(g).assign(model="")).iloc[0]
+    if "cycle" in rows:
+        liq = liquefaction(pd.DataFrame(rows).assign(model="")).iloc[0]
         row.update({k: (bool if k == "liquefied" else int)(liq[k])
                     for k in ("cycles_done", "N_liq", "N_liq_gamma", "N_liq_ru", "liquefied") if k in liq})
-        row["csr_reached"] = float(np.abs(tau).max()) / row["sig_v0"]  # max |τ|/σ_v0 (= CSR once τ_a was reached)
+        row["csr_reached"] = float(np.abs(rows["tau"]).max()) / row["sig_v0"]  # max |τ|/σ_v0 (= CSR once τ_a met)
     return row
 
 
@@ -366,46 +531,55 @@ def liquefaction(df, cycles=None):
 
 
 def dss_numbers(g) -> tuple[dict, dict]:
-    """The numbers of one model's DSS curve (module docstring)."""
-    g = _frame(g).reset_index(drop=True)
-    tau, gamma = g["tau"].to_numpy(), g["gamma"].to_numpy()
-    phi = phi_mobilised(g)
-    k = int(np.argmax(np.abs(phi)))
-    out = {"tau_max": float(np.abs(tau).max()), "phi_mob_max_deg": float(abs(phi[k])),
-           "gamma_at_phi_max": float(gamma[k]), "tau_end": float(tau[-1])}
+    """The numbers of one model's DSS curve (module docstring); ``g``: its result or its rows."""
+    c = Curve.of(g)
+    rows = c.rows
+    pk = c.peak(lambda s: np.abs(phi_mobilised(s)))
+    out = {"tau_max": c.extreme(lambda s: np.abs(s["tau"]))[1], "phi_mob_max_deg": pk["value"],
+           "gamma_at_phi_max": c.value(lambda s: s["gamma"], pk["t"]), "tau_end": float(rows["tau"][-1])}
     missing = {}
-    if "cycle" in g:
-        c = dss_cycle_metrics(g)
-        liq = liquefaction(g, c).iloc[0]
-        done = c[c["complete"]]
+    if "cycle" in rows:
+        g = _frame(rows).reset_index(drop=True)
+        cyc = dss_cycle_metrics(g)
+        liq = liquefaction(g, cyc).iloc[0]
+        done = cyc[cyc["complete"]]
         if len(done):  # secant stiffness and damping of whole loops only
             out.update(G_sec_first=float(done["G_sec"].iloc[0]), G_sec_last=float(done["G_sec"].iloc[-1]),
                        damping_first=float(done["damping"].iloc[0]), damping_last=float(done["damping"].iloc[-1]))
         else:
             for name in ("G_sec_first", "G_sec_last", "damping_first", "damping_last"):
                 missing[name] = "no whole loop"
-        out.update(complete_cycles=len(done), gamma_da_max=float(c["gamma_da"].max()),
+        out.update(complete_cycles=len(done), gamma_da_max=float(cyc["gamma_da"].max()),
                    cycles_done=int(liq["cycles_done"]))
         if liq["liquefied"]:
             out["N_liq"] = int(liq["N_liq"])
         else:
             missing["N_liq"] = f"not reached in the {int(liq['cycles_done'])} cycles run"
     else:
-        g_small = _secant_at(gamma, tau, SMALL_STRAIN)
+        g_small = _secant(c, "gamma", "tau", SMALL_STRAIN)
         if g_small is None:
             missing["G_sec_1e-5"] = "no output row at |γ| ≤ 1e-5 (compare dss refines the path there)"
         else:
             out["G_sec_1e-5"] = g_small
-    if "u_pore" in g:
-        out["u_pore_max"] = float(g["u_pore"].max())
-        out["r_u_max"] = out["u_pore_max"] / _start_vertical(g)
-        out["sig_v_min"] = float(g["sig_v"].min())
+    if "u_pore" in rows:
+        out["u_pore_max"] = c.extreme(lambda s: s["u_pore"])[1]
+        out["r_u_max"] = out["u_pore_max"] / _start_vertical(rows)
+        out["sig_v_min"] = c.extreme(lambda s: s["sig_v"], -1.0)[1]
     else:
-        out["eps_v_end"] = float(g["eps_v"].iloc[-1])
+        out["eps_v_end"] = float(rows["eps_v"][-1])
     return out, missing
 
 
 NUMBERS = {"triaxial": triaxial_numbers, "oedometer": oedometer_numbers, "cyclic": cyclic_numbers, "dss": dss_numbers}
+
+
+def numbers(test: str, result) -> tuple[dict, dict]:
+    """NUMBERS[test] of one run's result — located on its solution where the run kept one — computed once per
+    result: the summary line, the comparison table, the sweep summary and the metadata read these."""
+    cache = result.__dict__.setdefault("_numbers", {})
+    if test not in cache:
+        cache[test] = NUMBERS[test](result)
+    return cache[test]
 
 
 # ---------------------------------------------------------------------------------------------- probes
@@ -509,13 +683,27 @@ def comparison(rows: list, names):
 
 def compare_metrics(test: str, df, run=None):
     """The comparison table of ``gshlab compare TEST`` (:func:`comparison`) for the long table ``df``; with the
-    ``run`` (its models and start) also the probe metrics."""
+    ``run`` (its models and start) the numbers of its runs (located on their solutions: :func:`numbers`) and the
+    probe metrics; without it, the numbers a run recorded in the table's metadata (``df.attrs["gshlab"]``,
+    ``runs[].metrics``) where it has them, else those of the rows."""
     rows = []
     results = {r.model.label: r for r in getattr(run, "results", ())}
+    recorded = {r.get("model"): r for r in (getattr(df, "attrs", {}).get("gshlab") or {}).get("runs", ())
+                if "metrics" in r}
     for model, g in df.groupby("model", sort=False):
-        values, missing = NUMBERS[test]({c: g[c].to_numpy() for c in g.columns})
+        if model in results:
+            values, missing = numbers(test, results[model])
+        elif model in recorded and not results and _same_rows(recorded[model], g):
+            values, missing = dict(recorded[model]["metrics"]), dict(recorded[model]["metrics_missing"])
+        else:
+            values, missing = NUMBERS[test]({c: g[c].to_numpy() for c in g.columns})
         if model in results:
             pv, pm = probe_numbers(results[model])
             values, missing = {**values, **pv}, {**missing, **pm}
         rows.append((model, values, missing))
     return comparison(rows, METRIC_NAMES[test] + (PROBE_METRICS if results else ()))
+
+
+def _same_rows(run: dict, g) -> bool:
+    """Whether a table's rows of one model are still those its run wrote (its metadata then holds their numbers)."""
+    return len(g) == run.get("metrics_rows")

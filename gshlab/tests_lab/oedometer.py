@@ -96,7 +96,7 @@ def _run(values: dict, command: str):
         return {"K0": 0.5 * (sig[:, 1] + sig[:, 2]) / sig[:, 0]}
 
     return run_lab(values, lambda m: path, command=command, scene="oedometer",
-                   start_for=lambda m, material: start_state(start, m, material), extra=extra)
+                   start_for=lambda m, material: start_state(start, m, material), extra=extra, numbers="oedometer")
 
 
 def headline(g) -> dict:

@@ -31,9 +31,9 @@ OPTIONS = (
 
 
 def triaxial_path(drained=True, compression=True, axial_strain=0.2, constant_p=False, points=100,
-                  rate=RATE.default, refine_small=False):
-    """One strain-controlled segment; ``refine_small`` splits off 0 → 1e-5 → 1e-3 with their own output points so
-    that small-strain stiffness is resolved (the control, and so the path, is the same)."""
+                  rate=RATE.default):
+    """One strain-controlled segment (its numbers, small-strain stiffness included, are located on the run's
+    solution: gshlab.tests_lab.metrics)."""
     from ..engine.path import Control, Path, Segment
 
     x = float(axial_strain)
@@ -42,14 +42,8 @@ def triaxial_path(drained=True, compression=True, axial_strain=0.2, constant_p=F
     kind = ("drained" if drained else "undrained") + (" constant-p" if constant_p else "")
     name = f"{kind} triaxial {'compression' if compression else 'extension'}"
     sign = 1.0 if compression else -1.0
-    marks = [m for m in (1e-5, 1e-3) if refine_small and m < 0.5 * x] + [x]
-    segs, done = [], 0.0
-    for k, mark in enumerate(marks):
-        n = int(points) if k == len(marks) - 1 else 10
-        segs.append(Segment([Control("eps_a", "by", sign * (mark - done)), side], duration=(mark - done) / rate,
-                            points=n, name=name))
-        done = mark
-    return Path(segs, name=name)
+    return Path([Segment([Control("eps_a", "by", sign * x), side], duration=x / rate, points=int(points), name=name)],
+                name=name)
 
 
 def scene_of(values: dict) -> str:
@@ -67,14 +61,14 @@ def _check(values: dict) -> None:
     check_duration(values["axial_strain"], values["rate"], "rate", "the loading", values["_source"])
 
 
-def _run(values: dict, command: str, refine_small: bool = False):
+def _run(values: dict, command: str):
     from .common import built, pore_pressure, run_lab
 
     args = (values["drained"], values["compression"], values["axial_strain"], values["constant_p"], values["points"],
-            values["rate"], refine_small)
+            values["rate"])
     path = built(("triaxial_path", *args), lambda: triaxial_path(*args))
     return run_lab(values, lambda m: path, command=command, scene=scene_of(values),
-                   extra=None if values["drained"] else pore_pressure)
+                   extra=None if values["drained"] else pore_pressure, numbers="triaxial")
 
 
 def headline(g) -> dict:

@@ -66,7 +66,7 @@ _ANGLES = ("lode_deg", "phi_mc_deg", "flow_angle_deg", "alpha_deg", "alpha_at_mi
            "angle_H_L_deg", "angle_H_L_shear_deg", "angle_Lambda_N_deg", "angle_flow_deg")
 _TEXT = ("model", "material", "status", "reason", "message", "warnings", "complete", "liquefied_gamma", "liquefied_ru",
          "liquefied", "metric", "unit", "reference", "curve", "scene", "integrator", "surface", "first_tc", "first_te",
-         "partner")
+         "partner", "peak_plateau", "peak_rising")
 
 #: column -> unit, for every table of every command
 UNITS: dict[str, str] = {

@@ -1,0 +1,229 @@
+"""Issue 24 items 3-4: a run keeps its continuous solution (the steps' continuous extensions its rows come from), the
+numbers read off a run are located on it — the same whatever the output rows —, and no run writes a void ratio
+e <= 0 with exit code 0."""
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import gshlab
+from gshlab.engine.driver import simulate
+from gshlab.engine.integrators import base as integrator_base
+from gshlab.tests_lab.common import build_model, start_state
+from gshlab.tests_lab.triaxial import triaxial_path
+
+
+def _run(name, material, points, integrator="dopri5", drained=True, keep=True):
+    model = build_model(name, material)
+    start = start_state({"p0": 100.0}, model, material)
+    return simulate(model, triaxial_path(drained=drained, points=points), start, integrator=integrator,
+                    keep_solution=keep)
+
+
+# ---------------------------------------------------------------------------------------------- the solution
+@pytest.mark.parametrize("integrator", ["dopri5", "fehlberg23", "rk4", "sdirk4", "scipy-RK45"])
+@pytest.mark.parametrize("name", ["vw+igs", "gsh"])
+def test_the_kept_solution_is_the_one_the_rows_were_filled_from(name, integrator):
+    res = _run(name, "karlsruhe", 37, integrator)
+    sol = res.solution
+    assert sol is not None
+    assert np.allclose(sol(res.t), res.y, rtol=1e-12, atol=1e-15)  # every row, the limit row included
+    knots = sol.knots()
+    assert knots[0] == 0.0 and knots[-1] == pytest.approx(res.t[-1], rel=1e-12)
+    # its derivative is that of the interpolant (inside each step, by central differences of the solution itself)
+    h = np.diff(knots)
+    ok = h > 1e-6 * knots[-1]  # (the last steps before a limit can be too short for differences in double precision)
+    mid, h = (0.5 * (knots[1:] + knots[:-1]))[ok], h[ok]
+    num = (sol(mid + 1e-3 * h) - sol(mid - 1e-3 * h)) / (2e-3 * h)[:, None]
+    roundoff = 1e-12 * np.abs(res.y).max(axis=0) / h[:, None]
+    assert np.all(np.abs(sol(mid, derivative=True) - num) <= 1e-4 * np.abs(num) + roundoff)
+
+
+def test_keeping_the_solution_changes_no_step_and_no_row_and_grows_past_its_first_room(monkeypatch):
+    kept = _run("vw", "karlsruhe", 50)
+    plain = _run("vw", "karlsruhe", 50, keep=False)
+    assert plain.solution is None and np.array_equal(kept.y, plain.y) and kept.stats.steps == plain.stats.steps
+    monkeypatch.setattr(integrator_base, "KEPT_STEPS", 3)  # less room than steps: the segment runs again with room
+    again = _run("vw", "karlsruhe", 50)
+    assert np.array_equal(again.y, kept.y) and len(again.solution.knots()) == len(kept.solution.knots())
+    t = np.linspace(0.0, kept.t[-1], 333)
+    assert np.array_equal(again.solution(t), kept.solution(t))
+
+
+def test_the_rows_do_not_steer_the_steps():
+    few, many = _run("kolymbas", "karlsruhe", 10), _run("kolymbas", "karlsruhe", 1000)
+    assert np.array_equal(few.solution.knots(), many.solution.knots())
+    assert np.array_equal(few.y, many.y[::100])
+
+
+# ---------------------------------------------------------------------------------------------- located numbers
+def _numbers(df):
+    return {r["model"]: r["metrics"] for r in df.attrs["gshlab"]["runs"]}
+
+
+CASES = [("triaxial", dict(drained=False)), ("triaxial", {}), ("triaxial", dict(constant_p=True, axial_strain=0.1)),
+         ("oedometer", dict(unload_to=100.0)), ("dss", {}), ("dss", dict(drained=False, gamma_max=0.05))]
+
+
+@pytest.mark.parametrize("test,options", CASES)
+def test_the_numbers_are_the_same_whatever_the_rows(test, options):
+    kw = dict(model="gsh,vw,vw+igs,kolymbas", material="karlsruhe", **options)
+    if test != "triaxial":
+        kw["model"] = "gsh,vw,kolymbas"
+    a, b = (_numbers(getattr(gshlab, test)(points=n, **kw)) for n in (100, 1000))
+    for model in a:
+        assert set(a[model]) == set(b[model])
+        for name, x in a[model].items():
+            assert b[model][name] == pytest.approx(x, rel=1e-6, abs=1e-12), (model, name)
+
+
+def test_the_phase_transformation_of_vw_igs_is_located_after_its_elastic_rise(cli, tmp_path):
+    """p′ rises elastically 100 → 106 kPa, falls to ~79.3 kPa at ε_a ~ 0.86 %, then rises: the transformation is
+    the minimum, whatever the rows (issue 24: --points 1000 said there was none)."""
+    for n in (100, 1000):
+        code, out, err = cli("triaxial", "--undrained", "--model", "vw+igs", "--material", "karlsruhe", "--points",
+                             str(n), "--json", tmp_path / f"t{n}.json", "--csv", tmp_path / f"t{n}.csv")
+        assert code == 0, err
+        assert "phase transformation at q 90.65 kPa (p′ 79.34 kPa, ε_a 0.86 %)" in out
+    m100, m1000 = (json.loads((tmp_path / f"t{n}.json").read_text())["runs"][0]["metrics"] for n in (100, 1000))
+    assert m100["p_min"] == pytest.approx(m1000["p_min"], rel=1e-6) and m100["p_pt"] == pytest.approx(m100["p_min"])
+    import pandas as pd
+
+    rows = pd.read_csv(tmp_path / "t1000.csv")
+    k = int(rows.p.idxmin())
+    assert rows.p.iloc[:k].max() > 105.0 and m1000["p_min"] <= rows.p.min() <= m1000["p_min"] * (1 + 1e-5)
+    assert rows.eps_a[k - 1] <= m1000["eps_a_pt"] <= rows.eps_a[k + 1]
+
+
+def test_compare_keeps_the_phase_transformation_and_agrees_with_the_test(cli, tmp_path):
+    code, out, err = cli("compare", "triaxial", "--undrained", "--model", "vw,vw+igs", "--material", "karlsruhe",
+                         "--metrics", tmp_path / "m.csv", "--json", tmp_path / "m.json")
+    assert code == 0, err
+    import pandas as pd
+
+    m = pd.read_csv(tmp_path / "m.csv").pivot(index="model", columns="metric", values="value")
+    assert {"q_pt", "p_pt", "eps_a_pt"} <= set(m.columns) and not m.loc["vw+igs", ["q_pt", "p_pt"]].isna().any()
+    runs = {r["model"]: r["metrics"] for r in json.loads((tmp_path / "m.json").read_text())["runs"]}
+    single = _numbers(gshlab.triaxial(model="vw,vw+igs", material="karlsruhe", drained=False))
+    for model in ("vw", "vw+igs"):  # compare runs the test's own path: the same numbers to the last digit
+        assert runs[model] == single[model]
+        for name in ("p_pt", "q_pt", "eps_a_pt", "p_min"):
+            assert m.loc[model, name] == pytest.approx(single[model][name], rel=1e-9)
+
+
+def test_a_plateau_reports_where_it_is_reached_in_the_test_and_in_compare(cli, tmp_path):
+    """kolymbas's drained triaxial stress ratio reaches its limit and stays there to 1e-6: its φ_peak strain is where
+    it first comes within 1e-4 of it (issue 24: 12.40 % in triaxial, 18.81 % in compare)."""
+    code, out, err = cli("triaxial", "--model", "vw,kolymbas", "--material", "karlsruhe")
+    assert code == 0, err
+    code, out2, err = cli("compare", "triaxial", "--model", "vw,kolymbas", "--material", "karlsruhe", "--metrics",
+                          tmp_path / "m.csv")
+    assert code == 0, err
+    lines = {ln.split()[0]: ln for ln in out.splitlines()[:2]}
+    lines2 = {ln.split()[0]: ln for ln in out2.splitlines()[:2]}
+    assert lines == lines2 and "(a plateau to the end)" in lines["kolymbas"] and "plateau" not in lines["vw"]
+    import pandas as pd
+
+    m = pd.read_csv(tmp_path / "m.csv").pivot(index="model", columns="metric", values="value")
+    df = gshlab.triaxial(model="kolymbas", material="karlsruhe", points=2000)
+    eta = np.abs(df.eta.to_numpy())
+    first = df.eps_a.to_numpy()[np.argmax(eta >= eta.max() * (1 - 1e-4))]
+    assert m.loc["kolymbas", "eps_a_peak"] == pytest.approx(first, abs=1e-4)
+    assert np.all(eta[df.eps_a.to_numpy() >= first] >= eta.max() * (1 - 1e-4))  # within the band to the end
+    assert f"at ε_a {100 * m.loc['kolymbas', 'eps_a_peak']:.2f} %" in lines["kolymbas"]
+
+
+def test_the_peak_of_a_smooth_curve_is_its_maximum_on_the_solution():
+    df = gshlab.triaxial(model="vw", material="karlsruhe", points=4000)
+    eta = df.eta.to_numpy()
+    k = int(eta.argmax())
+    v = _numbers(gshlab.triaxial(model="vw", material="karlsruhe", points=20))["vw"]
+    assert v["eta_peak"] >= eta.max() and v["eta_peak"] == pytest.approx(eta.max(), rel=1e-7)
+    assert df.eps_a[k - 1] <= v["eps_a_peak"] <= df.eps_a[k + 1]
+    assert not v["peak_plateau"] and not v["peak_rising"]
+
+
+def test_small_strain_secants_from_the_solution_match_a_refined_run():
+    """E_sec_1e-5 needs no row at 1e-5: on the solution it equals the secant of a run that ends there."""
+    v = _numbers(gshlab.triaxial(model="gsh,vw+igs", material="karlsruhe", points=5))
+    for model in ("gsh", "vw+igs"):
+        short = gshlab.triaxial(model=model, material="karlsruhe", axial_strain=1e-5, points=1, tol=1e-9)
+        assert v[model]["E_sec_1e-5"] == pytest.approx(short.q.iloc[-1] / 1e-5, rel=1e-4), model
+
+
+def test_the_summary_line_the_json_and_the_metrics_table_are_one_computation(cli, tmp_path):
+    code, out, err = cli("compare", "triaxial", "--model", "vw,kolymbas", "--material", "karlsruhe", "--points",
+                         "30", "--metrics", tmp_path / "m.csv", "--json", tmp_path / "m.json")
+    assert code == 0, err
+    import pandas as pd
+
+    m = pd.read_csv(tmp_path / "m.csv")
+    runs = {r["model"]: r["metrics"] for r in json.loads((tmp_path / "m.json").read_text())["runs"]}
+    for row in m.itertuples():
+        if row.metric in runs[row.model]:
+            assert row.value == pytest.approx(runs[row.model][row.metric], rel=1e-9)
+    for line in out.splitlines()[:2]:
+        model = line.split()[0]
+        assert f"φ_peak {runs[model]['phi_peak_deg']:5.2f}° at ε_a {100 * runs[model]['eps_a_peak']:.2f} %" in line
+
+
+# ---------------------------------------------------------------------------------------------- void ratio
+def test_gsh_s_oedometer_stops_where_its_void_ratio_reaches_zero(cli, tmp_path):
+    """Issue 24 item 3 / issue 27 item 4: e = −0.489 at 5 MPa and −0.96 at 100 MPa, both with exit 0."""
+    for sigma in ("5000", "100000"):
+        code, out, err = cli("oedometer", "--model", "gsh", "--material", "karlsruhe", "--sigma-max", sigma, "--csv",
+                             tmp_path / "o.csv", "--json", tmp_path / "o.json")
+        assert code == 0, err
+        meta = json.loads((tmp_path / "o.json").read_text())
+        assert meta["stopped"]["reason"] == "void_ratio" and "reached 0" in meta["stopped"]["message"]
+        import pandas as pd
+
+        e = pd.read_csv(tmp_path / "o.csv").e
+        assert e.min() > 0.0 and e.iloc[-1] == pytest.approx(0.0, abs=1e-8)
+        assert "stopped at a physical limit: void_ratio" in err and "[stopped: void_ratio]" in out
+
+
+def test_gsh_s_void_ratio_law_is_a_limit_where_a_vanishes():
+    model = build_model("gsh", "karlsruhe")
+    q = model.initial_state(np.array([100.0, 100, 100, 0, 0, 0]), 0.7)
+    k = model.limits.index("void_ratio")
+    assert model.margins(q, 2.17)[k] == pytest.approx(0.0, abs=1e-15) and model.margins(q, 2.2)[k] < 0
+    assert model.margins(q, 1e-3)[k] > 0.99  # e -> 0 is the engine's limit, for every model
+    with pytest.raises(gshlab.InputError, match=r"\(0, 2.17\)"):
+        model.check_start(np.array([100.0, 100, 100, 0, 0, 0]), 2.2)
+
+
+MODELS = ["gsh", "vw", "vw+igs", "kolymbas", "elastic", "hypoelastic"]
+
+
+@settings(max_examples=80, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(model=st.sampled_from(MODELS), test=st.sampled_from(["oedometer", "triaxial", "triaxial-undrained",
+                                                              "isotropic"]),
+       e0=st.floats(0.05, 1.2), stress=st.floats(1e3, 1e4))
+def test_no_run_writes_a_void_ratio_of_zero_or_less_with_exit_code_0(model, test, e0, stress):
+    """Oedometer, triaxial and isotropic paths to 10 MPa, every model, any start void ratio: a run either ends
+    with e > 0 everywhere, or stops at a named limit with e > 0 in every row it wrote, or is refused."""
+    from gshlab.engine.path import Control, Path, Segment, Start
+
+    material = {"elastic": "reference-elastic", "hypoelastic": "reference-elastic"}.get(model, "karlsruhe")
+    m = build_model(model, material)
+    p0 = 100.0
+    if test == "oedometer":
+        seg = Segment([Control("sig_a", "by", stress - p0), Control("eps_r", "hold")], duration=1.0, points=20)
+    elif test == "isotropic":
+        seg = Segment([Control("p", "by", stress - p0), Control("q", "hold")], duration=1.0, points=20)
+    elif test == "triaxial":
+        seg = Segment([Control("eps_a", "by", 0.6), Control("sig_r", "by", stress - p0)], duration=1.0, points=20)
+    else:
+        seg = Segment([Control("eps_a", "by", 0.6), Control("eps_v", "hold")], duration=1.0, points=20)
+    try:
+        res = simulate(m, Path([seg]), Start(np.array([p0, p0, p0, 0, 0, 0]), e0), keep_solution=True)
+    except gshlab.InputError:
+        return  # refused at the start (e0 outside what the model takes)
+    assert res.stopped is None or res.stopped.kind in ("limit", "failure")
+    if res.stopped is None or res.stopped.kind == "limit":  # exit 0
+        assert np.all(res.void_ratio > 0.0), (res.stopped, res.void_ratio.min())
+        assert np.all(np.isfinite(res.y))
