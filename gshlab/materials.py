@@ -76,6 +76,9 @@ class Material:
     source: dict[str, str] = field(default_factory=dict)  # model -> provenance text
     e0: float | None = None  # default start void ratio
     void_ratio_range: VoidRatioRange | None = None  # where its parameter sets describe it
+    #: model -> (void ratio, provenance) of a parameter set calibrated at one density whose equation does not follow
+    #: e (Kolymbas's): the set describes the sand at that density whatever e0 a run starts from
+    calibrated_at: dict[str, tuple[float, str]] = field(default_factory=dict)
 
 IGS_KARLSRUHE_FINE = {"R": 1e-4, "mR": 2.2, "mT": 1.1, "beta_r": 0.1, "chi": 5.5}
 
@@ -174,7 +177,7 @@ FITTED_TO_VW = {
 
 
 def _sand(name: str, description: str, vw: dict, igs: dict, vw_source: str, igs_source: str, e0: float,
-          others: dict | None = None) -> None:
+          others: dict | None = None, calibrated: dict | None = None) -> None:
     """A vw sand twice, each also carrying a GSH set (and ``others``: model -> (parameters, source)), so that one
     ``--material`` runs every model on the same sand: ``name`` with the seed-elastic GSH set, ``name-gshfit`` with
     the GSH set fitted to vw (PHYSICS §G7, docs/materials.md)."""
@@ -189,16 +192,29 @@ def _sand(name: str, description: str, vw: dict, igs: dict, vw_source: str, igs_
         sources = {"vw": vw_source, "igs": igs_source, "gsh": gsh_source}
         for model, (values, source) in (others or {}).items():
             params[model], sources[model] = dict(values), source
-        _add(Material(mat_name, desc, params, sources, e0=e0, void_ratio_range=voids))
+        _add(Material(mat_name, desc, params, sources, e0=e0, void_ratio_range=voids,
+                      calibrated_at=dict(calibrated or {})))
 
 
 _WU_DENSE_KARLSRUHE = _kol(-106.5, -801.5, -797.1, 1077.7)
+#: the density of dense Karlsruhe sand that Wu's four constants describe (PHYSICS §H1)
+WU_DENSE_KARLSRUHE_E = 0.55
+#: a run's e0 further than this from a set's calibration void ratio is warned of (vw on karlsruhe at p0 = 100 kPa:
+#: φ_peak 40.0° at e0 = 0.55, 36.1° at 0.60, 32.1° at 0.70)
+CALIBRATION_E_TOLERANCE = 0.05
+_WU_CALIBRATED = (WU_DENSE_KARLSRUHE_E,
+                  "[pub] Wu (1992) fitted the four constants to dense Karlsruhe sand (the void ratio of those samples "
+                  "is not at hand); e = 0.55 [derived]: the start void ratio at which vw with the karlsruhe set (the "
+                  "same sand) reaches this set's peak friction angle, 40.5 deg in drained triaxial compression from "
+                  "p0 = 100 kPa (tests/test_presets.py checks it). The equation does not follow e: at another e0 the "
+                  "set still describes this dense sand")
 _sand("karlsruhe", "Karlsruhe medium sand", _vw(30.0, 5800.0, 0.28, 0.53, 0.84, 1.00, 0.13, 1.05), IGS_TYPICAL,
       "[pub] Bauer 1996 / von Wolffersdorff 1996 (one public code gives phi_c 31°)", _IGS_TYPICAL_SOURCE, 0.70,
       others={"kolymbas": (_WU_DENSE_KARLSRUHE, "[pub] Wu (1992), dense Karlsruhe sand: the four constants were "
-                                                "fitted to dense samples (e about 0.6) and do not depend on e, so "
-                                                "the set describes dense Karlsruhe sand whatever e0 a run starts "
-                                                "from")})
+                                                "fitted to dense samples and do not depend on e, so the set "
+                                                "describes dense Karlsruhe sand (e = 0.55, see calibrated_at) "
+                                                "whatever e0 a run starts from")},
+      calibrated={"kolymbas": _WU_CALIBRATED})
 _sand("hochstetten", "Hochstetten sand", _vw(33.0, 1000.0, 0.25, 0.55, 0.95, 1.05, 0.25, 1.5), IGS_TYPICAL,
       "[pub] as used with Niemunis & Herle 1997; attribution unverified", _IGS_TYPICAL_SOURCE, 0.75)
 _sand("toyoura", "Toyoura sand", _vw(30.0, 2600.0, 0.27, 0.61, 0.98, 1.10, 0.18, 1.0), IGS_TYPICAL,
@@ -209,7 +225,8 @@ _sand("karlsruhe-fine", "Karlsruhe fine sand", _vw(33.1, 4000.0, 0.27, 0.677, 1.
       IGS_KARLSRUHE_FINE, "[pub] Wichtmann", "[pub] Karlsruhe fine sand values (PHYSICS §H3)", 0.85)
 _add(Material(
     "wu-dense-karlsruhe", "dense Karlsruhe sand, Kolymbas/Wu four-constant equation",
-    {"kolymbas": _WU_DENSE_KARLSRUHE}, {"kolymbas": "[pub] Wu (1992)"}, e0=0.60))
+    {"kolymbas": _WU_DENSE_KARLSRUHE}, {"kolymbas": "[pub] Wu (1992)"}, e0=WU_DENSE_KARLSRUHE_E,
+    calibrated_at={"kolymbas": _WU_CALIBRATED}))
 _add(Material(
     "wu-02", "Wu sand '02' (four-constant equation)",
     {"kolymbas": _kol(-33.3, -308.4, -306.8, 321.3)}, {"kolymbas": "[pub] unattributed in the source"}, e0=0.70))

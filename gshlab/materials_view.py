@@ -42,6 +42,9 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
                                "provenance": m.source.get(f"{mod}.{k}", "")}
                            for k, v in params.items()},
             }
+            if mod in m.calibrated_at:
+                e_cal, why = m.calibrated_at[mod]
+                entry["models"][mod]["calibrated_at"] = {"e": e_cal, "source": why}
         voids = m.void_ratio_range
         if voids is not None and entry["models"]:
             entry["void_ratio_range"] = {
@@ -81,6 +84,9 @@ def materials_table(name: str | None = None, model: str | None = None, as_json: 
                 prov = f"  [{p['provenance']}]" if p["provenance"] else ""
                 rng = f"{'in ' + p['range'] if p.get('range') else '':<19}"
                 lines.append(f"      {k:>8} = {p['value']:<12g}{unit:<7}{rng}{desc}{prov}")
+            if "calibrated_at" in block:
+                cal = block["calibrated_at"]
+                lines.extend(wrapped(f"calibrated at e = {cal['e']:g}: {cal['source']}", "      "))
         lines.append("")
     if table is not None:
         from .studies.gsh_fit import reproduction_table

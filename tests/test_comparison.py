@@ -65,8 +65,8 @@ def test_compare_table_is_long_with_the_difference_to_the_first_model_and_no_nan
                          "--metrics", tmp_path / "m.csv", "--json", tmp_path / "m.json")
     assert code == 0, err
     m = pd.read_csv(tmp_path / "m.csv")
-    assert list(m.columns) == ["metric", "model", "value", "unit", "reference", "difference"]
-    assert not m.isna().any().any()
+    assert list(m.columns) == ["metric", "model", "value", "unit", "reference", "difference", "note"]
+    assert not m.drop(columns="note").isna().any().any()
     for metric, g in m.groupby("metric"):
         ref = g[g.model == g.reference.iloc[0]].value.iloc[0]
         # the CSV keeps 10 significant digits of each number: the difference is exact to that of the largest

@@ -227,3 +227,60 @@ def test_no_run_writes_a_void_ratio_of_zero_or_less_with_exit_code_0(model, test
     if res.stopped is None or res.stopped.kind == "limit":  # exit 0
         assert np.all(res.void_ratio > 0.0), (res.stopped, res.void_ratio.min())
         assert np.all(np.isfinite(res.y))
+
+
+# ---------------------------------------------------------------------------------------------- fair partners
+def test_small_strain_numbers_of_a_model_without_small_strain_stiffness_are_labelled(cli, tmp_path):
+    code, out, err = cli("compare", "triaxial", "--model", "gsh,vw,vw+igs", "--material", "karlsruhe", "--metrics",
+                         tmp_path / "m.csv", "--json", tmp_path / "m.json", "--plot", tmp_path / "m.png")
+    assert code == 0, err
+    import pandas as pd
+
+    m = pd.read_csv(tmp_path / "m.csv")
+    assert not m.isna().any().any()  # the note of a row without one is "-", never an empty cell
+    labelled = set(map(tuple, m[m.note == "without small-strain stiffness"][["model", "metric"]].to_numpy()))
+    assert labelled == {("vw", "E_sec_1e-5"), ("vw", "G0")}  # not gsh, not vw+igs, not vw's E50 or strength
+    assert "* vw: E_sec_1e-5, G0 without small-strain stiffness" in out and "vw+igs has one" in out
+    table = next(ln for ln in out.splitlines() if ln.startswith("G0 "))
+    assert table.split()[3].endswith("*") and not table.split()[2].endswith("*")  # vw's value marked, gsh's not
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert {(r["model"], r["metric"]) for r in meta["metrics"] if r["note"] != "-"} == labelled
+
+
+def test_a_set_calibrated_at_one_density_says_so_where_it_runs_far_from_it(cli, tmp_path):
+    from gshlab.materials import CALIBRATION_E_TOLERANCE, MATERIALS, WU_DENSE_KARLSRUHE_E
+
+    assert MATERIALS["karlsruhe"].calibrated_at["kolymbas"][0] == WU_DENSE_KARLSRUHE_E
+    assert MATERIALS["wu-dense-karlsruhe"].e0 == WU_DENSE_KARLSRUHE_E  # its default start is the density it describes
+    code, out, err = cli("compare", "triaxial", "--model", "vw,kolymbas", "--material", "karlsruhe", "--metrics",
+                         tmp_path / "m.csv", "--json", tmp_path / "m.json")
+    assert code == 0, err
+    assert "kolymbas: its parameter set (material karlsruhe) was calibrated at one density, e = 0.55" in err
+    meta = json.loads((tmp_path / "m.json").read_text())
+    cal = {r["model"]: r.get("calibrated_at") for r in meta["runs"]}
+    assert cal["vw"] is None and cal["kolymbas"]["far"] and cal["kolymbas"]["e0"] == 0.7
+    assert any("calibrated at one density" in w for w in meta["warnings"])
+    import pandas as pd
+
+    m = pd.read_csv(tmp_path / "m.csv")
+    assert (m[m.model == "kolymbas"].note.str.contains("set calibrated at e = 0.55, run from e0 = 0.7")).all()
+    assert (m[m.model == "vw"].note.isin(["-", "without small-strain stiffness"])).all()
+    assert "† kolymbas: its parameter set describes the sand at e = 0.55" in out
+    # near the density it was calibrated at: recorded, not warned of
+    df = gshlab.triaxial(model="kolymbas", material="karlsruhe", e0=WU_DENSE_KARLSRUHE_E + 0.9 *
+                         CALIBRATION_E_TOLERANCE, axial_strain=0.01, points=5)
+    (run,) = df.attrs["gshlab"]["runs"]
+    assert not run["calibrated_at"]["far"] and not df.attrs["gshlab"]["warnings"]
+    code, out, _ = cli("materials", "wu-dense-karlsruhe")
+    assert "calibrated at e = 0.55: [pub] Wu (1992)" in out
+
+
+def test_the_calibration_density_is_where_vw_on_the_same_sand_has_the_set_s_peak_friction():
+    """wu-dense-karlsruhe's e = 0.55 [derived]: vw with the karlsruhe set reaches the Kolymbas set's φ_peak there."""
+    from gshlab.materials import WU_DENSE_KARLSRUHE_E
+
+    kol = _numbers(gshlab.triaxial(model="kolymbas", material="karlsruhe", points=10))["kolymbas"]["phi_peak_deg"]
+    phi = {e: _numbers(gshlab.triaxial(model="vw", material="karlsruhe", e0=e, points=10))["vw"]["phi_peak_deg"]
+           for e in (WU_DENSE_KARLSRUHE_E - 0.01, WU_DENSE_KARLSRUHE_E, WU_DENSE_KARLSRUHE_E + 0.01)}
+    assert phi[WU_DENSE_KARLSRUHE_E] == pytest.approx(kol, abs=1.0)
+    assert phi[WU_DENSE_KARLSRUHE_E - 0.01] > kol > phi[WU_DENSE_KARLSRUHE_E + 0.01]  # the nearest hundredth

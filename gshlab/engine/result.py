@@ -98,6 +98,9 @@ class Result:
     warnings: list = field(default_factory=list)
     #: where the void ratio left the range of the run's material (gshlab.tests_lab.common.check_void_ratio), if it did
     void_ratio_range: dict | None = None
+    #: the density a parameter set calibrated at one density describes (gshlab.tests_lab.common.
+    #: check_calibration_density), where the run's material says so
+    calibrated_at: dict | None = None
     #: (S, E, ẋ, spin) of each segment's control as solved (gshlab.engine.driver.stacked_controls)
     controls: tuple | None = None
     #: --integrator auto: {"segment": k, "time": t} where the path turned out stiff and the run went on with the
@@ -200,4 +203,6 @@ class Result:
             d["stopped"] = self.stopped.as_dict()
         if self.void_ratio_range is not None:
             d["void_ratio_range"] = dict(self.void_ratio_range)
+        if self.calibrated_at is not None:
+            d["calibrated_at"] = dict(self.calibrated_at)
         return d

@@ -220,6 +220,10 @@ class Model:
     #: the engine then iterates the mixed-control solve until D lies on the piece it was computed on. A model with
     #: pieces that leaves this False is solved on the piece of the warm start, i.e. wrongly.
     piecewise: bool = False
+    #: True when the model has a stiffness of its own at small strains (an elastic range); hypoplasticity without
+    #: intergranular strain has none: its stiffness there is the tangent L of large-strain loading (PHYSICS §H3), so
+    #: small-strain numbers (E_sec_1e-5, G0, ...) compare it with models that have one only with that label
+    small_strain_stiffness: bool = True
 
     def __init__(self, params: Mapping[str, float] | None = None, effects=None):
         params = {**self.defaults, **(params or {})}

@@ -405,6 +405,11 @@ class _Hypoplastic(Model):
     #: the limit surface of :meth:`limit_surfaces` (gshlab yield's ``surface`` column)
     surfaces = ("bound",)
 
+    @property
+    def small_strain_stiffness(self) -> bool:
+        """Only with intergranular strain (PHYSICS §H3): without it, the "small-strain" stiffness is L."""
+        return "igs" in self.effects_on
+
     @classmethod
     def resolve_effects(cls, effects) -> frozenset:
         return super().resolve_effects(effects) | {"base"}

@@ -551,6 +551,7 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
             res.extra.update(extra(res))
             res.lab_columns = extra
         check_void_ratio(res, getattr(model, "material", None))
+        check_calibration_density(res, getattr(model, "material", None))
         if _AUDIT.get():
             interpreted = not jit.consider_switch()  # the audit's kernels: compiled where the run has found it pays
             cpu = time.process_time()
@@ -682,6 +683,30 @@ def check_void_ratio(res, material: str | None) -> None:
         f"p = {lo['p']:.4g} kPa{further}; beyond it the parameters do not describe this material (a warning: the run "
         f"goes on; gshlab materials {material}: void-ratio range)")
     print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
+
+
+def check_calibration_density(res, material: str | None) -> None:
+    """A parameter set calibrated at one density whose equation does not follow e (Kolymbas's,
+    :attr:`gshlab.materials.Material.calibrated_at`) describes the sand at that density whatever e0: record it as
+    ``res.calibrated_at`` (the JSON's ``runs[].calibrated_at``) and warn where the run's e0 is further than
+    CALIBRATION_E_TOLERANCE from it."""
+    import sys
+
+    from ..materials import CALIBRATION_E_TOLERANCE
+
+    cal = get_material(material).calibrated_at.get(res.model.name) if material else None
+    if cal is None:
+        return
+    e_cal, source = cal
+    e0 = float(res.start.e0)
+    far = abs(e0 - e_cal) > CALIBRATION_E_TOLERANCE
+    res.calibrated_at = {"e": e_cal, "e0": e0, "far": far, "tolerance": CALIBRATION_E_TOLERANCE, "source": source}
+    if far:
+        res.warnings.append(
+            f"{res.model.label}: its parameter set (material {material}) was calibrated at one density, e = "
+            f"{e_cal:g}, and its equation does not follow e: from e0 = {e0:g} it still responds as the sand at "
+            f"e = {e_cal:g}, not as the sand at e0 (gshlab materials {material}: calibrated at)")
+        print(f"gshlab: warning: {res.warnings[-1]}", file=sys.stderr, flush=True)
 
 
 _AUDIT = contextvars.ContextVar("gshlab_audit", default=True)

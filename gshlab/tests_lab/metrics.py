@@ -653,17 +653,26 @@ METRIC_NAMES = {
             "damping_first", "damping_last", "complete_cycles", "gamma_da_max", "cycles_done", "N_liq", "u_pore_max",
             "r_u_max", "sig_v_min", "eps_v_end"),
 }
-COMPARISON_COLUMNS = ["metric", "model", "value", "unit", "reference", "difference"]
+COMPARISON_COLUMNS = ["metric", "model", "value", "unit", "reference", "difference", "note"]
+#: the metrics that measure stiffness at small strains (labelled for a model without small-strain stiffness)
+SMALL_STRAIN_METRICS = ("E_sec_1e-5", "G_sec_1e-5", "G0", "G_sec_first", "G_sec_last", "damping_first",
+                        "damping_last")
+#: the note of such a metric; the note of a value that needs none (a CSV cell is never empty: it would read as NaN)
+WITHOUT_SMALL_STRAIN = "without small-strain stiffness"
+NO_NOTE = "-"
 
 
-def comparison(rows: list, names):
+def comparison(rows: list, names, labels: dict | None = None, notes: list | None = None):
     """The side-by-side table: one row per metric and model (metrics in the order of ``names``, models in the run's
     order) with the value, its unit, and the difference to the first model (``reference``: the first model of the
     run that has this metric; differences within round-off, 1e-12 of the values, are 0). ``rows``: (model, values,
     missing) per model. A model without a value is left out of that metric; the table's ``attrs["left_out"]`` says
-    why ({model: {metric: reason}})."""
+    why ({model: {metric: reason}}). ``labels`` {model: {metric: note}} fills the ``note`` column (a value that is
+    not what its name alone says: a small-strain stiffness of a model without one, a set calibrated at another
+    density); ``notes``: the footnotes that explain them (``attrs["notes"]``, printed below the table)."""
     import pandas as pd
 
+    labels = labels or {}
     records = []
     for name in names:
         have = [(model, values[name]) for model, values, _ in rows if name in values]
@@ -675,10 +684,39 @@ def comparison(rows: list, names):
             if abs(d) <= 1e-12 * max(abs(float(x)), abs(ref)):  # equal up to round-off
                 d = 0.0
             records.append({"metric": name, "model": model, "value": float(x), "unit": UNITS[name],
-                            "reference": have[0][0], "difference": d})
+                            "reference": have[0][0], "difference": d,
+                            "note": labels.get(model, {}).get(name, NO_NOTE)})
     table = pd.DataFrame(records, columns=COMPARISON_COLUMNS)
     table.attrs["left_out"] = {model: dict(missing) for model, _, missing in rows if missing}
+    table.attrs["notes"] = list(notes or [])
     return table
+
+
+def partner_labels(results, names) -> tuple[dict, list]:
+    """({model: {metric: note}}, footnotes) for the models of a comparison that are not like-for-like partners in
+    some of its numbers: small-strain stiffness of a model without any (:data:`SMALL_STRAIN_METRICS`), and every
+    number of a parameter set calibrated at one density that the run starts far from (``Result.calibrated_at``)."""
+    labels, notes = {}, []
+    for r in results:
+        m = r.model
+        if not getattr(m, "small_strain_stiffness", True):
+            mine = [n for n in names if n in SMALL_STRAIN_METRICS]
+            if mine:
+                labels.setdefault(m.label, {}).update({n: WITHOUT_SMALL_STRAIN for n in mine})
+                igs = any(e.name == "igs" for e in m.effects)
+                notes.append(f"{m.label}: {', '.join(mine)} {WITHOUT_SMALL_STRAIN}: no intergranular strain, so its "
+                             f"stiffness at small strains is the tangent L of large-strain loading (PHYSICS §H3)"
+                             + (f"; {m.name}+igs has one" if igs else ""))
+        cal = getattr(r, "calibrated_at", None)
+        if cal and cal["far"]:
+            text = f"set calibrated at e = {cal['e']:g}, run from e0 = {cal['e0']:g}"
+            for n in names:
+                old = labels.setdefault(m.label, {}).get(n)
+                labels[m.label][n] = f"{old}; {text}" if old else text
+            notes.append(f"{m.label}: its parameter set describes the sand at e = {cal['e']:g} whatever e0 (calibrated "
+                         f"at one density; its equation does not follow e), here beside models run from e0 = "
+                         f"{cal['e0']:g}")
+    return labels, notes
 
 
 def compare_metrics(test: str, df, run=None):
@@ -701,7 +739,8 @@ def compare_metrics(test: str, df, run=None):
             pv, pm = probe_numbers(results[model])
             values, missing = {**values, **pv}, {**missing, **pm}
         rows.append((model, values, missing))
-    return comparison(rows, METRIC_NAMES[test] + (PROBE_METRICS if results else ()))
+    names = METRIC_NAMES[test] + (PROBE_METRICS if results else ())
+    return comparison(rows, names, *partner_labels(results.values(), names))
 
 
 def _same_rows(run: dict, g) -> bool:

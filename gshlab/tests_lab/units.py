@@ -66,7 +66,7 @@ _ANGLES = ("lode_deg", "phi_mc_deg", "flow_angle_deg", "alpha_deg", "alpha_at_mi
            "angle_H_L_deg", "angle_H_L_shear_deg", "angle_Lambda_N_deg", "angle_flow_deg")
 _TEXT = ("model", "material", "status", "reason", "message", "warnings", "complete", "liquefied_gamma", "liquefied_ru",
          "liquefied", "metric", "unit", "reference", "curve", "scene", "integrator", "surface", "first_tc", "first_te",
-         "partner", "peak_plateau", "peak_rising")
+         "partner", "note", "peak_plateau", "peak_rising")
 
 #: column -> unit, for every table of every command
 UNITS: dict[str, str] = {
@@ -144,6 +144,17 @@ def _number(x: float) -> str:
     return f"{x:.4g}"
 
 
+#: the note of a small-strain stiffness of a model without one (gshlab.tests_lab.metrics.WITHOUT_SMALL_STRAIN)
+WITHOUT = "without small-strain stiffness"
+
+
+def _mark(note) -> str:
+    """The mark a labelled value carries in a printed table: * for a small-strain stiffness of a model without one,
+    † for a set calibrated at another density (the footnotes say which)."""
+    note = note if isinstance(note, str) else ""
+    return ("*" if WITHOUT in note else "") + ("†" if "calibrated" in note else "")
+
+
 def comparison_cells(table) -> tuple[list, list, list]:
     """The comparison table (long format, :func:`gshlab.tests_lab.metrics.comparison`) side by side, as text:
     (header, rows, notes). A row per metric: its name, unit, each model's value, then per further model its
@@ -155,7 +166,8 @@ def comparison_cells(table) -> tuple[list, list, list]:
     for metric, g in table.groupby("metric", sort=False):
         f, unit = shown(metric, g["unit"].iloc[0])
         by = {r.model: r for r in g.itertuples()}
-        cells = [metric, unit] + [_number(f * by[m].value) if m in by else "—" for m in models]
+        cells = [metric, unit] + [_number(f * by[m].value) + _mark(getattr(by[m], "note", "")) if m in by else "—"
+                                  for m in models]
         for m in models[1:]:
             if m not in by or by[m].reference == m:  # no value, or no model before it to differ from
                 cells.append("—")
@@ -163,7 +175,7 @@ def comparison_cells(table) -> tuple[list, list, list]:
             d = f"{f * by[m].difference:+.3g}"
             cells.append(d if by[m].reference == first else f"{d} (to {by[m].reference})")
         rows.append(cells)
-    notes = []
+    notes = [("* " if WITHOUT in n else "† ") + n for n in table.attrs.get("notes", [])]
     for m, missing in table.attrs.get("left_out", {}).items():
         reasons: dict = {}
         for name, why in missing.items():
