@@ -107,19 +107,53 @@ _SEED_LEVEL_LIMITS = ("Seed-level limits (PHYSICS §G6): the steady elastic stra
                       "xi = 5/3 caps the friction angle at the cone's 33.25 deg (PHYSICS §G3)")
 
 
-def _gsh(phi_c: float, e0: float, e_loose: float, e_close: float, elastic_source: str, packing_source: str,
-         A0: float = GSH_HAM_RIVER_A0, xi: float = GSH_XI, alternative: str = "") -> tuple[dict, str]:
-    """The seed-elastic GSH set and its provenance: the seed's elastic part, transport coefficients derived from the
-    steady states at K0 = Jaky's and phi_c (PHYSICS §G7). ``alternative``: the sentence naming the other family."""
+#: λ, λ1 of the seed-elastic sets (PHYSICS §G7), [derived] and checked with the effects a lab run has (`python -m
+#: gshlab.studies.gsh_fit --seed NAME` derives them again: gshlab.studies.gsh_fit.derive_seed_elastic): the closed form
+#: (λ1/λ from Jaky's K0; λc from the steady state of drained triaxial compression at σ_r = 100 kPa, e = e0 with
+#: q/p = M(φ_c), density law frozen) unless drained triaxial compression from p0 = 100 kPa at e0 with the density and
+#: convective terms on — what a lab run has — stops before ε_a = 25 %: then λc is raised to the smallest value with
+#: which it goes on to 25 % (λ1 with it). With density on that run compacts, A(e) grows and its stress ratio climbs
+#: towards GSH's cone; with the closed form's λc it met the flow surface at 19.2 % (karlsruhe), 17.6 % (toyoura) and,
+#: where φ_c = 33° lies beyond GSH's drained flow surface, at 0.4 % (hochstetten, hostun, karlsruhe-fine). Per set:
+#: (λ, λ1, φ at ε_a = 20 % of that run with them, raised).
+SEED_ELASTIC = {
+    "karlsruhe": (1447.0, 329.6, 32.49, True),
+    "hochstetten": (1437.0, 385.6, 32.24, True),
+    "toyoura": (1302.0, 296.6, 32.45, True),
+    "hostun": (1366.0, 366.5, 32.22, True),
+    "karlsruhe-fine": (1301.0, 351.0, 32.18, True),
+    "ham-river": (1620.0, 330.6, 31.59, False),
+    "ballotini": (1424.0, 290.5, 31.59, False),
+}
+
+
+def _gsh(name: str, phi_c: float, e0: float, e_loose: float, e_close: float, elastic_source: str,
+         packing_source: str, A0: float = GSH_HAM_RIVER_A0, xi: float = GSH_XI,
+         alternative: str = "") -> tuple[dict, str]:
+    """The seed-elastic GSH set of material ``name`` and its provenance: the seed's elastic part, transport
+    coefficients from Jaky's K0 and phi_c (SEED_ELASTIC, PHYSICS §G7). ``alternative``: the sentence naming the
+    other family."""
     derived = derive_transport_defaults(phi_c, xi=xi, A0=A0, e0=e0)
     rounded = {k: float(f"{v:.4g}") for k, v in derived.params.items()}  # 4 digits: the derivation is provisional
+    lam, lam1, phi_at, raised = SEED_ELASTIC[name]
+    rounded.update(lam=lam, lam1=lam1)
     params = {"A0": A0, "xi": xi, **rounded, "alpha1": 0.0, "e_loose": e_loose, "e_close": e_close}
+    check = (f"drained triaxial compression from p0 = 100 kPa at e0 = {e0:g} with the effects a lab run has (density "
+             f"law and convective terms on) goes on to eps_a = 25 % (phi = {phi_at:.2f} deg at 20 %: its ratio "
+             f"climbs as the sand compacts)")
+    how = None if not raised else (
+        f"lam*c = {lam:g}, raised from the closed form's value (below) to the smallest with which {check}; with "
+        f"the closed form's the run met GSH's flow surface before that")
     source = (f"Seed-elastic GSH set: the seed's elasticity, transport coefficients from K0 and phi_c. It reproduces "
-              f"the seed's small-strain stiffness (calibrated on Kuwano & Jardine's data, PHYSICS §G4) and, in the "
-              f"steady states of PHYSICS §G6 (density law frozen), Jaky's K0 and q/p = M(phi_c); not vw's volume "
-              f"change: steady shear compacts. {alternative}{elastic_source}. {derived.text()} (values rounded to 4 "
-              f"digits). alpha1 = 0: ext_alpha1 has no derived value ([unverified] later literature; set it to use "
-              f"the effect). {packing_source}. {_SEED_LEVEL_LIMITS}")
+              f"the seed's small-strain stiffness (calibrated on Kuwano & Jardine's data, PHYSICS §G4), Jaky's K0 "
+              f"(steady oedometric state, PHYSICS §G6) and "
+              + ("q/p = M(phi_c) in the steady state of drained triaxial compression at e0 (density law frozen); "
+                 if not raised else "a drained triaxial compression that runs on to 25 % axial strain; ")
+              + f"not vw's volume change: steady shear compacts. {alternative}{elastic_source}. "
+              f"{derived.text(how)}{'' if raised else '; checked: ' + check} (values rounded "
+              f"to 4 digits; `python -m gshlab.studies.gsh_fit --seed {name}` derives them again). alpha1 = 0: "
+              f"ext_alpha1 has no derived value ([unverified] later literature; set it to use the effect). "
+              f"{packing_source}. {_SEED_LEVEL_LIMITS}")
     return params, source
 
 
@@ -183,7 +217,7 @@ def _sand(name: str, description: str, vw: dict, igs: dict, vw_source: str, igs_
     the GSH set fitted to vw (PHYSICS §G7, docs/materials.md)."""
     fitted_name = name + FITTED_SUFFIX
     voids = VoidRatioRange(vw["ed0"], vw["ei0"], _VW_VOIDS, hs=vw["hs"], n=vw["n"], names=("e_d(p)", "e_i(p)"))
-    seed, seed_source = _gsh(vw["phi_c"], e0, vw["ei0"], vw["ed0"], _TRANSFERRED, _VW_PACKING,
+    seed, seed_source = _gsh(name, vw["phi_c"], e0, vw["ei0"], vw["ed0"], _TRANSFERRED, _VW_PACKING,
                              alternative=f"The set fitted to vw instead: {fitted_name}. ")
     for mat_name, desc, (gsh, gsh_source) in (
             (name, description, (seed, seed_source)),
@@ -238,7 +272,7 @@ _add(Material(
     {"kolymbas": _kol(-69.4, -673.1, -655.9, 699.6)}, {"kolymbas": "[pub] unattributed in the source"}, e0=0.70))
 _ONLY_SET = "The only GSH set of this material (no vw curve to fit). "
 _ham, _ham_src = _gsh(
-    28.0, 0.66, SPHERE_E_LOOSE, SPHERE_E_CLOSE,
+    "ham-river", 28.0, 0.66, SPHERE_E_LOOSE, SPHERE_E_CLOSE,
     "[seed] A0 = 5100 MPa, xi = 5/3 (Kuwano-Jardine comparison of the seed, e = 0.66); phi_c = 28 deg is the seed's "
     "'Coulomb yield angle of around 28 deg' of this sand, used here as phi_c",
     "[unverified] e_loose, e_close of random loose/close sphere packing (ext_density_B only)", alternative=_ONLY_SET)
@@ -246,7 +280,7 @@ _SPHERES = VoidRatioRange(SPHERE_E_CLOSE, SPHERE_E_LOOSE, _SPHERE_VOIDS)
 _add(Material("ham-river", "Ham River sand (GSH elastic part of the seed)", {"gsh": _ham}, {"gsh": _ham_src},
               e0=0.66, void_ratio_range=_SPHERES))
 _bal, _bal_src = _gsh(
-    28.0, 0.66, SPHERE_E_LOOSE, SPHERE_E_CLOSE,
+    "ballotini", 28.0, 0.66, SPHERE_E_LOOSE, SPHERE_E_CLOSE,
     "[seed] A0 = 4200 MPa, xi = 5/3 (B = 7000 MPa, Kuwano-Jardine ballotini data in the seed); phi_c = 28 deg "
     "assumed as for Ham River sand (no angle given)",
     "[unverified] e_loose, e_close of random loose/close sphere packing (ext_density_B only)", A0=GSH_BALLOTINI_A0,

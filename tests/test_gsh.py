@@ -11,7 +11,7 @@ from cases import DERANDOMIZE
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gshlab.materials import FITTED_TO_VW, MATERIALS
+from gshlab.materials import FITTED_TO_VW, MATERIALS, SEED_ELASTIC
 from gshlab.models import gsh
 from gshlab.errors import InputError
 from gshlab.models.base import k_stress_rate
@@ -343,10 +343,13 @@ def test_every_preset_carries_gsh_and_its_derivation_holds(name):
     m = GSH(mat.params["gsh"])
     phi_c = mat.params["vw"]["phi_c"] if "vw" in mat.params else 28.0
     d = gsh.derive_transport_defaults(phi_c, xi=m.params["xi"], A0=m.params["A0"], e0=mat.e0)
-    # the vw-fitted sets: FITTED_TO_VW's values instead of the derivation's; the seed-elastic sets: the derivation
+    # the vw-fitted sets: FITTED_TO_VW's values instead of the derivation's; the seed-elastic sets: the closed form,
+    # but λ, λ1 derived with the effects of a lab run (SEED_ELASTIC, checked by tests/test_gsh_fit.py) at its λ1/λ
     fitted = FITTED_TO_VW[name.removesuffix("-gshfit")][0] if name.endswith("-gshfit") else {}
+    lam, lam1, _, _ = SEED_ELASTIC[name.removesuffix("-gshfit")]
     for k, v in d.params.items():
-        assert m.params[k] == pytest.approx(fitted.get(k, v), rel=6e-4), k
+        assert m.params[k] == pytest.approx(fitted.get(k, {"lam": lam, "lam1": lam1}.get(k, v)), rel=6e-4), k
+    assert lam1 / lam == pytest.approx(d.q_r, rel=2e-4)
     assert "[derived]" in mat.source["gsh"] and "[seed" in mat.source["gsh"]
     assert mat.source["gsh"].startswith("vw-fitted GSH set" if fitted else "Seed-elastic GSH set")
     # the derivation's steady drained state: rates vanish there, σ_r = 100 kPa and q/p = M_c

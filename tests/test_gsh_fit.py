@@ -37,3 +37,33 @@ def test_the_misfit_is_calibrate_s_and_the_fit_beats_the_seed_elastic_set():
     assert cal.report["quality"]["rms_scaled_initial"] == pytest.approx(
         misfit("karlsruhe-gshfit", reference=reference), rel=1e-12)
     assert misfit("karlsruhe-gshfit") < 0.1 * misfit("karlsruhe")
+
+
+# ---------------------------------------------------------------------------------------------- seed-elastic λ
+@pytest.mark.parametrize("name", sorted(__import__("gshlab.materials", fromlist=["SEED_ELASTIC"]).SEED_ELASTIC))
+def test_the_seed_elastic_lambda_is_checked_with_the_effects_the_runs_use(name):
+    """Issue 24 item 6: the closed form's λc (steady state, density frozen) where the drained triaxial with the
+    effects a lab run has goes on to 25 %, else the smallest λc with which it does (a smaller one meets the flow
+    surface)."""
+    import math
+
+    from gshlab.materials import SEED_ELASTIC
+    from gshlab.models.gsh_steady import derive_transport_defaults
+
+    lam, lam1, phi_at, raised = SEED_ELASTIC[name]
+    mat = MATERIALS[name]
+    assert (mat.params["gsh"]["lam"], mat.params["gsh"]["lam1"]) == (lam, lam1)
+    phi_c = mat.params["vw"]["phi_c"] if "vw" in mat.params else gsh_fit.HAM_RIVER_PHI_C
+    closed = derive_transport_defaults(phi_c, xi=mat.params["gsh"]["xi"], A0=mat.params["gsh"]["A0"], e0=mat.e0)
+    assert lam1 / lam == pytest.approx(closed.q_r, rel=2e-4)  # K0 stays Jaky's
+    phi, df = gsh_fit.seed_run(name, lam, lam1)
+    assert math.isfinite(phi) and df.eps_a.iloc[-1] == pytest.approx(gsh_fit.SEED_REACH)  # runs on to 25 %
+    assert phi == pytest.approx(phi_at, abs=0.005) and f"phi = {phi_at:.2f} deg at 20 %" in mat.source["gsh"]
+    assert "effects a lab run has" in mat.source["gsh"]
+    if raised:
+        assert lam > 1.05 * closed.params["lam"]
+        for weaker in (0.999 * lam, closed.params["lam"]):  # a smaller λc meets the flow surface before 25 %
+            phi, df = gsh_fit.seed_run(name, weaker, closed.q_r * weaker)
+            assert phi == math.inf and df.attrs["gshlab"]["stopped"]["reason"] == "flow_surface", weaker
+    else:
+        assert lam == pytest.approx(closed.params["lam"], rel=5e-4)

@@ -263,9 +263,9 @@ def test_the_materials_page_s_prose_numbers_are_the_tables(tables):
     igs = [r for r in sand_rows if r["set"] == "vw+igs"]
     kj = {t["sand"]: t["rows"][-1] for t in tables.values()}
     ratio = [r["G0_MPa"] / kj[r["material"]]["G0_MPa"] for r in seed if r["material"] != "ballotini"]
-    shears_on = [r for r in seed if r["stopped"] is None or r["eps_a_end"] > 0.1]
-    stops = [r for r in seed if r not in shears_on]
-    running_to = [r for r in seed_sands if r in shears_on]
+    assert all(r["stopped"] is None for r in seed)  # every seed-elastic set shears on to 20 % (issue 24 item 6)
+    stops = [r for r in seed if r["undrained_stop"] and r["dss_stop"]]
+    assert stops == seed and all(r["undrained_stop"][0] == r["dss_stop"][0] == "stability" for r in seed)
     expected = [
         f"G0 = {_span([r['G0_MPa'] for r in seed], '{:.0f}')} MPa", f"{_span(ratio, '{:.1f}')} times",
         f"have {_span([r['G0_MPa'] for r in fit], '{:.1f}')} MPa",
@@ -276,16 +276,18 @@ def test_the_materials_page_s_prose_numbers_are_the_tables(tables):
         f"φ_peak is {_span([r['phi_peak_deg'] for r in seed_sands], '{:.1f}')}° seed-elastic and "
         f"{_span([r['phi_peak_deg'] for r in fit], '{:.1f}')}° vw-fitted, against vw's "
         f"{_span([r['phi_peak_deg'] for r in vw], '{:.1f}')}°",
-        f"ε_a = {_span([100 * r['eps_a_end'] for r in stops], '{:.3g}')} %",
-        f"flow surface at ε_a = {_span([100 * r['eps_a_end'] for r in running_to], '{:.1f}')} %",
-        f"compact by {_span([100 * r['eps_v_end'] for r in shears_on], '{:.1f}')} %",
+        f"ratio climbs to {_span([r['phi_end_deg'] for r in seed_sands], '{:.1f}')}° there",
+        f"undrained triaxial at ε_a = {_span([100 * r['undrained_stop'][1] for r in seed], '{:.3f}')} %",
+        f"simple shear at γ = {_span([100 * r['dss_stop'][1] for r in seed])} %",
+        f"stop in simple shear at γ = {_span([100 * r['dss_stop'][1] for r in fit], '{:.1f}')} %",
+        f"compact by {_span([100 * r['eps_v_end'] for r in seed], '{:.1f}')} % by 20 %",
         f"vw dilates by {_span([-100 * r['eps_v_end'] for r in vw], '{:.1f}')} %",
         f"dilation ({_span([-100 * r['eps_v_end'] for r in fit], '{:.2f}')} %)",
         f"e = {_span([r['e_1MPa'] for r in seed])} at 1 MPa", f"inside the range ({_span([r['e_1MPa'] for r in fit])})",
         f"rms {_span([r['rms'] for r in fit])} for the vw-fitted",
-        f"{_span([r['rms'] for r in running_to], '{:.1f}')} for the seed-elastic sets",
-        f"{_span([r['rms'] for r in stops])} for those that stop",
+        f"{_span([r['rms'] for r in seed if r['rms'] is not None], '{:.1f}')} for the seed-elastic sets",
     ]
+    assert all(r["undrained_stop"] is None for r in fit)
     for phrase in expected:
         assert phrase in doc, phrase
     assert all(r["e_1MPa"] < r["e_low_1MPa"] for r in seed) and all(r["e_1MPa"] > r["e_low_1MPa"] for r in fit)
@@ -320,8 +322,8 @@ def test_the_numbers_physics_g6_and_dss_md_quote_for_the_two_karlsruhe_sets():
     # physics.md §G6: undrained triaxial; the seed-elastic set liquefies, the vw-fitted one does not by 20 %
     seed = gshlab.triaxial(model="gsh", material="karlsruhe", drained=False, points=200)
     assert seed.attrs["gshlab"]["stopped"]["reason"] == "stability"
-    assert (f"{seed.eps_a.iloc[-1]:.1e}", f"{seed.q.iloc[-1]:.1f}", f"{seed.p.iloc[-1]:.1f}") == ("6.4e-04", "90.7",
-                                                                                                  "67.6")
+    assert (f"{seed.eps_a.iloc[-1]:.1e}", f"{seed.q.iloc[-1]:.1f}", f"{seed.p.iloc[-1]:.1f}") == ("6.3e-04", "85.7",
+                                                                                                  "63.9")
     for effects, p_end in (("elasticity,relaxation,tg_stationary,density", 157), ("auto", 253)):
         fit = gshlab.triaxial(model="gsh", material="karlsruhe-gshfit", drained=False, points=200, effects=effects)
         assert "stopped" not in fit.attrs["gshlab"] and round(fit.p.iloc[-1]) == p_end
@@ -329,7 +331,7 @@ def test_the_numbers_physics_g6_and_dss_md_quote_for_the_two_karlsruhe_sets():
     def stop(material, drained, **kw):
         df = gshlab.dss(model="gsh", material=material, drained=drained, gamma_max=0.2, points=400, **kw)
         return df.attrs["gshlab"].get("stopped", {}).get("reason"), df.gamma.iloc[-1], df
-    for material, drained, gamma in (("karlsruhe", True, "0.12"), ("ham-river", True, "0.15"),
+    for material, drained, gamma in (("karlsruhe", True, "0.13"), ("ham-river", True, "0.15"),
                                      ("karlsruhe", False, "0.08"), ("ham-river", False, "0.08")):
         reason, g, _ = stop(material, drained)
         assert reason == "stability" and f"{100 * g:.2f}" == gamma, (material, drained)

@@ -140,15 +140,18 @@ class TransportDefaults:
     p_ref: float = 100.0
     e0: float = 0.66
 
-    def text(self) -> str:
-        """The derivation in words, for the provenance of a material."""
+    def text(self, lam_text: str | None = None) -> str:
+        """The derivation in words, for the provenance of a material; ``lam_text`` says instead how λc was found
+        (the closed form's steady state is then named as its start)."""
         p = self.params
+        frozen = (f"the steady state of drained triaxial compression at sigma_r = {self.p_ref:g} kPa, e = {self.e0:g} "
+                  f"(density law frozen) has q/p = 6 sin(phi_c)/(3 - sin(phi_c)) = {self.M_c:.4f} (u_s/Delta = "
+                  f"{self.x:.4f}, Delta = {self.Delta:.3e})")
+        lam = (f"lam*c = {p['lam'] * p['c']:.4g} so that {frozen}" if lam_text is None else
+               f"{lam_text} (the closed form, in which {frozen}, gives lam*c = {p['lam'] * p['c']:.4g})")
         return (f"[derived] transport coefficients (no published values): lam1/lam = {self.q_r:.4f} so that the "
                 f"steady oedometric K0 (PHYSICS §G6) equals Jaky's 1 - sin(phi_c) = {self.K0:.4f}, phi_c = "
-                f"{self.phi_c:g} deg; lam*c = {p['lam'] * p['c']:.4g} so that the steady state of drained triaxial "
-                f"compression at sigma_r = {self.p_ref:g} kPa, e = {self.e0:g} (density law frozen) has "
-                f"q/p = 6 sin(phi_c)/(3 - sin(phi_c)) = {self.M_c:.4f} (u_s/Delta = {self.x:.4f}, "
-                f"Delta = {self.Delta:.3e}); c = 1 (T_g in 1/s: T_g = |D|_eps when stationary); "
+                f"{self.phi_c:g} deg; {lam}; c = 1 (T_g in 1/s: T_g = |D|_eps when stationary); "
                 f"epsilon = {p['epsilon']:.4g} (|D|_eps = |D|, the norm hypoplasticity uses); alpha = {p['alpha']:g} "
                 f"(at a material point only (1-alpha)^(5/2) A0 is observable, so the seed's static calibration of "
                 f"A0 is kept as is); h = 2 gamma c s_T with s_T = {p['h'] / (2 * p['gamma'] * p['c']):.0e} "
