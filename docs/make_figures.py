@@ -114,17 +114,30 @@ def triaxial(out: Path, tmp: Path) -> dict:
     n.update({f"phi_limit_tc {k}": f"{metric(m, 'phi_limit_tc_deg', k):.1f}°" for k in models})
     n["e0"], n["p0"], n["stops"] = f"{st['e0']:g}", f"{st['p0']:g} kPa", stops(meta)
     n["axial strain"] = f"{100 * meta['options']['axial_strain']:g} %"
+    runs = {r["model"]: r for r in meta["runs"]}
+    for k in models:  # where a peak is a plateau or the end, the caption says so (the summary line's words)
+        v = runs[k]["metrics"]
+        n[f"eps_a_peak {k}"] += " (a plateau to the end)" if v["peak_plateau"] else (
+            " (still rising at the end)" if v["peak_rising"] else "")
+    bare = [k for k in models if m[m.model == k].note.str.contains("without small-strain stiffness").any()]
+    n["without small-strain stiffness"] = ", ".join(bare)
+    cal = runs["kolymbas"].get("calibrated_at") or {}
+    n["kolymbas calibrated at"] = f"e = {cal['e']:g}" if cal else "–"
     caption = (
         f"`gshlab {cmd}`: drained triaxial compression of {sand(SAND)}, e0 = {n['e0']}, p0 = {n['p0']}, with GSH "
         f"({gsh_set(meta, SAND)}), vw ({provenance(SAND, 'vw')}) and the Kolymbas equation "
-        f"({provenance(SAND, 'kolymbas')}). Peak friction angles φ_peak = {n['phi_peak gsh']} (gsh), "
+        f"({provenance(SAND, 'kolymbas')}"
+        + (f", calibrated at one density: it describes that dense sand, e = {cal['e']:g}, from any e0" if cal else "")
+        + f"). Peak friction angles φ_peak = {n['phi_peak gsh']} (gsh), "
         f"{n['phi_peak vw']} (vw) and {n['phi_peak kolymbas']} (kolymbas) at ε_a = {n['eps_a_peak gsh']}, "
         f"{n['eps_a_peak vw']} and {n['eps_a_peak kolymbas']}; ε_v at {n['axial strain']} = {n['eps_v_end gsh']}, "
         f"{n['eps_v_end vw']}, {n['eps_v_end kolymbas']} (compaction +). Dashed in the q–p panel: the first limit "
         f"surface each model's stress reaches in compression, against p at e0 (Mohr–Coulomb angle "
         f"{n['phi_limit_tc gsh']}, {n['phi_limit_tc vw']}, {n['phi_limit_tc kolymbas']} at p0); GSH's bends where its "
         f"flow surface comes inside the stability cone, and its compacting sample widens it as it goes (`gshlab "
-        f"yield`); below, the comparison table of `--metrics`.")
+        f"yield`); below, the comparison table of `--metrics`"
+        + (f" (marked * there: the small-strain stiffness of {' and '.join(bare)}, models without any — no "
+           f"intergranular strain)" if bare else "") + ".")
     return {"command": f"gshlab {cmd}", "numbers": n, "caption": caption}
 
 

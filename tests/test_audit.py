@@ -56,8 +56,8 @@ def test_the_issue_s_cases_are_now_informative():
 
 
 def _compare_triaxial(**options):
-    """The first result of ``gshlab compare triaxial`` (its path refines the small strains: two short segments
-    before the long one), GSH on karlsruhe, its warnings kept in the result."""
+    """The first result of ``gshlab compare triaxial`` (the test's own path, its solution kept for the located
+    numbers), GSH on karlsruhe, its warnings kept in the result."""
     import contextlib
     import io
 

@@ -117,8 +117,9 @@ def test_summary_lines_compare_table_and_sweep_summary_share_one_definition(cli,
     single = single.pivot(index="model", columns="metric", values="value")
     for model in ("vw", "kolymbas"):
         assert s.loc[model, "phi_peak_deg"] == single.loc[model, "phi_peak_deg"]
-        # the compare path is refined at small strain (the same path, other output rows): the peak agrees closely
-        assert s.loc[model, "phi_peak_deg"] == pytest.approx(m.loc[model, "phi_peak_deg"], abs=0.05)
+        # compare runs the test's own path and reads the same located numbers: equal to the last digit
+        assert s.loc[model, "phi_peak_deg"] == pytest.approx(m.loc[model, "phi_peak_deg"], rel=1e-9)
+        assert s.loc[model, "eps_a_peak"] == pytest.approx(m.loc[model, "eps_a_peak"], rel=1e-9)
 
 
 @pytest.mark.parametrize("test,args,words", [

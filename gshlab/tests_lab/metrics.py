@@ -1,28 +1,34 @@
-"""The numbers read off lab curves, each defined once: the summary lines, the sweep summaries and the comparison
-tables of ``gshlab compare`` all take them from here.
+"""The numbers read off lab curves, each defined once: the summary lines, the sweep summaries, the JSON's
+``runs[].metrics`` and the comparison tables of ``gshlab compare`` all take them from here (one computation per run:
+:func:`numbers`).
 
-Per test a function ``*_numbers(g) -> (values, missing)``: ``g`` maps column -> numpy array of one model's rows;
-``values`` holds the numbers the curve has, ``missing`` {name: why} those it has not (a small-strain stiffness the
-output rows do not resolve, a phase transformation the path never reached). Units: :mod:`gshlab.tests_lab.units`.
+Per test a function ``*_numbers(g) -> (values, missing)``: ``g`` is one model's run (its result) or its rows (column ->
+numpy array); ``values`` holds the numbers the curve has, ``missing`` {name: why} those it has not (a phase
+transformation the path never reached). Units: :mod:`gshlab.tests_lab.units`. On a run that kept its continuous
+solution (triaxial, oedometer and monotonic DSS do) every number is **located** on it (:class:`Curve`): sampled at
+SAMPLES_PER_STEP points of each step and refined by Brent's method inside the samples' bracket, so the output rows
+(``--points``) do not change it; on rows alone the same definitions use linear interpolation between rows.
 
-* **triaxial** — the *peak* is the row of the largest stress ratio |η| = |q|/p (the last row if η still rises):
-  ``phi_peak_deg`` its Mohr-Coulomb angle (sin φ = 3η/(6 + η) in compression, 3|η|/(6 − |η|) in extension),
-  ``eta_peak``, ``eps_a_peak``, ``q_peak``; ``phi_end_deg``, ``eta_end`` at the last row; ``E50``, the secant
+* **triaxial** — the *peak* is where |η| = |q|/p is largest, or on a plateau (|η| within PLATEAU of its largest value
+  from there to the end, over at least PLATEAU_SPAN of the path) where it first comes within PLATEAU of it
+  (``peak_plateau``; ``peak_rising``: the largest value is the end): ``phi_peak_deg`` the Mohr-Coulomb angle of the
+  largest |η| (sin φ = 3η/(6 + η) in compression, 3|η|/(6 − |η|) in extension), ``eta_peak``, and at the peak
+  ``eps_a_peak``, ``q_peak``; ``phi_end_deg``, ``eta_end`` at the last row; ``q_max``, ``q_min``; ``E50``, the secant
   modulus at half the largest deviator, (q − q0)/ε_a where |q − q0| first reaches half its largest value;
-  ``E_sec_1e-5`` = |q − q0|/|ε_a| at |ε_a| = 1e-5 (``compare triaxial`` refines the path there). Drained:
-  ``eps_v_peak``, ``eps_v_end``, and the dilatancy −dε_v/d|ε_a| between neighbouring rows, its largest value
+  ``E_sec_1e-5`` = |q − q0|/|ε_a| where |ε_a| reaches 1e-5. Drained: ``eps_v_peak``, ``eps_v_end``, and the
+  dilatancy −dε_v/d|ε_a| (the solution's strain rate; on rows, between neighbouring rows), its largest value
   ``dilatancy_max`` and its last ``dilatancy_end`` (near 0 only where the test ended at a critical state).
-  Undrained: ``p_min``, ``u_pore_max`` and the **phase transformation**: the first row where p′ stops falling and
-  starts rising along the loading (dp′/d|ε_a| changes sign from negative to positive, differences below 1e-9 p0
-  ignored), with ``q_pt``, ``p_pt``, ``eps_a_pt`` there.
+  Undrained: ``p_min``, ``u_pore_max`` and the **phase transformation**: the first minimum of p′ after a fall that
+  p′ then rises from (dp′/d|ε_a| changes sign from negative to positive, changes below 1e-9 p0 ignored; a rise
+  before any fall — intergranular strain's elastic start — is passed over), with ``q_pt``, ``p_pt``, ``eps_a_pt``.
 * **oedometer** — ``K0_end_of_loading`` and ``e_at_sigma_max`` (the last loading row), the compression index
-  ``Cc`` = −Δe/Δlog₁₀σ_a (least squares over the upper half of the loading branch in log σ_a), and with unloading the
-  swelling index ``Cs`` over the unloading branch and ``K0_end_of_unloading``.
-* **cyclic** — from the per-cycle table (:func:`cycle_metrics`): ``cycles_done``, ``p_end`` and ``dp_acc`` = p_end −
-  p0 after the last cycle, ``dp_per_cycle`` (the mean change over the last three cycles), ``G_sec_first``,
+  ``Cc`` = −Δe/Δlog₁₀σ_a (the secant over the upper half of the loading in log σ_a, from √(σ_a0 σ_a,max)), and with
+  unloading the swelling index ``Cs`` (the unloading's secant) and ``K0_end_of_unloading``.
+* **cyclic** — from the per-cycle table (:func:`cycle_metrics`, rows): ``cycles_done``, ``p_end`` and ``dp_acc`` =
+  p_end − p0 after the last cycle, ``dp_per_cycle`` (the mean change over the last three cycles), ``G_sec_first``,
   ``G_sec_last``, ``damping_first``, ``damping_last``; drained ``eps_v_acc_end``, undrained ``u_pore_end``.
-* **dss** — monotonic: ``tau_max``, ``phi_mob_max_deg`` = max atan(|τ|/σ_v) and ``gamma_at_phi_max``, ``tau_end``,
-  ``G_sec_1e-5`` = |τ|/|γ| at |γ| = 1e-5 (``compare dss`` refines the path there); cyclic: secant G and damping of the
+* **dss** — monotonic: ``tau_max``, ``phi_mob_max_deg`` = max atan(|τ|/σ_v) and ``gamma_at_phi_max`` (a plateau as in
+  triaxial), ``tau_end``, ``G_sec_1e-5`` = |τ|/|γ| where |γ| reaches 1e-5; cyclic (rows): secant G and damping of the
   first and the last whole loop, ``complete_cycles``, ``gamma_da_max``, ``cycles_done``, ``N_liq``; undrained
   ``u_pore_max``, ``r_u_max``, ``sig_v_min``, drained ``eps_v_end``.
 * **probes** (every comparison, :func:`probe_numbers`): ``G0``, the shear modulus G_vh of ``gshlab moduli`` at the
@@ -36,7 +42,8 @@ output rows do not resolve, a phase transformation the path never reached). Unit
   surface there (GSH's flow surface where the cone comes first or the isotropic state is already past it) has no
   value, and the reason.
 
-:func:`comparison` puts them side by side, one row per metric and model with the difference to the first model.
+:func:`comparison` puts them side by side, one row per metric and model with the difference to the first model and a
+``note`` where a value is not what its name alone says (:func:`partner_labels`).
 """
 from __future__ import annotations
 
@@ -295,7 +302,7 @@ def triaxial_numbers(g) -> tuple[dict, dict]:
         missing["E50"] = "q did not change"
     e_small = _secant(c, "eps_a", "q", SMALL_STRAIN)
     if e_small is None:
-        missing["E_sec_1e-5"] = "no output row at |ε_a| ≤ 1e-5 (compare triaxial refines the path there)"
+        missing["E_sec_1e-5"] = "no output row at |ε_a| ≤ 1e-5 (read off rows: the run kept no solution)"
     else:
         out["E_sec_1e-5"] = e_small
     if "u_pore" in rows:
@@ -558,7 +565,7 @@ def dss_numbers(g) -> tuple[dict, dict]:
     else:
         g_small = _secant(c, "gamma", "tau", SMALL_STRAIN)
         if g_small is None:
-            missing["G_sec_1e-5"] = "no output row at |γ| ≤ 1e-5 (compare dss refines the path there)"
+            missing["G_sec_1e-5"] = "no output row at |γ| ≤ 1e-5 (read off rows: the run kept no solution)"
         else:
             out["G_sec_1e-5"] = g_small
     if "u_pore" in rows:
