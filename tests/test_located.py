@@ -284,3 +284,12 @@ def test_the_calibration_density_is_where_vw_on_the_same_sand_has_the_set_s_peak
            for e in (WU_DENSE_KARLSRUHE_E - 0.01, WU_DENSE_KARLSRUHE_E, WU_DENSE_KARLSRUHE_E + 0.01)}
     assert phi[WU_DENSE_KARLSRUHE_E] == pytest.approx(kol, abs=1.0)
     assert phi[WU_DENSE_KARLSRUHE_E - 0.01] > kol > phi[WU_DENSE_KARLSRUHE_E + 0.01]  # the nearest hundredth
+
+
+def test_a_turn_is_a_change_beyond_the_run_s_accuracy_not_a_wiggle_of_its_interpolant():
+    """Fixed-step Euler's quadratic extension wiggles by less than tol near the start; its phase transformation is
+    the one dopri5 locates (to Euler's accuracy), not a dip of 1e-7 kPa at ε_a = 0."""
+    ref = _numbers(gshlab.triaxial(model="vw+igs", material="karlsruhe", drained=False))["vw+igs"]
+    euler = _numbers(gshlab.triaxial(model="vw+igs", material="karlsruhe", drained=False, integrator="euler"))
+    assert euler["vw+igs"]["eps_a_pt"] == pytest.approx(ref["eps_a_pt"], rel=0.02)
+    assert euler["vw+igs"]["p_pt"] == pytest.approx(ref["p_pt"], rel=0.01)

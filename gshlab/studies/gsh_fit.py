@@ -282,6 +282,16 @@ REPRODUCTION_NOTE = ("moduli at p = 100 kPa (G0 = G_vh); K0 = σ_r/σ_a at σ_a 
 
 
 def main(argv=None) -> int:
+    from ..errors import InputError
+
+    try:
+        return _main(argv)
+    except InputError as e:
+        print(f"Error: {e}", file=sys.stderr)
+        return 2
+
+
+def _main(argv=None) -> int:
     from ..materials import FITTED_TO_VW
 
     args = list(argv if argv is not None else sys.argv[1:])

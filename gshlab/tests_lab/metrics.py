@@ -19,8 +19,9 @@ SAMPLES_PER_STEP points of each step and refined by Brent's method inside the sa
   dilatancy −dε_v/d|ε_a| (the solution's strain rate; on rows, between neighbouring rows), its largest value
   ``dilatancy_max`` and its last ``dilatancy_end`` (near 0 only where the test ended at a critical state).
   Undrained: ``p_min``, ``u_pore_max`` and the **phase transformation**: the first minimum of p′ after a fall that
-  p′ then rises from (dp′/d|ε_a| changes sign from negative to positive, changes below 1e-9 p0 ignored; a rise
-  before any fall — intergranular strain's elastic start — is passed over), with ``q_pt``, ``p_pt``, ``eps_a_pt``.
+  p′ then rises from (p′ has fallen once below its largest value so far, and turned once above its smallest since,
+  by more than the run's tol times p0 — 1e-9 p0 on rows; a rise before any fall — intergranular strain's elastic
+  start — is passed over), with ``q_pt``, ``p_pt``, ``eps_a_pt``.
 * **oedometer** — ``K0_end_of_loading`` and ``e_at_sigma_max`` (the last loading row), the compression index
   ``Cc`` = −Δe/Δlog₁₀σ_a (the secant over the upper half of the loading in log σ_a, from √(σ_a0 σ_a,max)), and with
   unloading the swelling index ``Cs`` (the unloading's secant) and ``K0_end_of_unloading``.
@@ -178,14 +179,20 @@ class Curve:
         return out
 
     def turn(self, fn, floor: float) -> float | None:
-        """The first minimum of ``fn`` after a fall that it rises from: where its fall ends and it rises (changes
-        of less than ``floor`` count as none; a rise before any fall is passed over), or None."""
+        """The first minimum of ``fn`` after a fall that it rises from, or None: ``fn`` has fallen once it lies more
+        than ``floor`` below the largest value before it (a rise before any fall is passed over), and turned once it
+        lies more than ``floor`` above the smallest value since; the minimum is that smallest value."""
         v = np.asarray(fn(self.s), dtype=float)
-        low = None
-        for i, d in enumerate(np.diff(v)):
-            if d < -floor:
-                low = i + 1
-            elif d > floor and low is not None:
+        top, low = 0, None
+        for i in range(1, len(v)):
+            if low is None:
+                if v[i] > v[top]:
+                    top = i
+                elif v[top] - v[i] > floor:
+                    low = i
+            elif v[i] < v[low]:
+                low = i
+            elif v[i] - v[low] > floor:
                 if not self.located:
                     return float(self.ts[low])
                 from scipy.optimize import minimize_scalar
@@ -195,6 +202,12 @@ class Curve:
                                     options={"xatol": 1e-12 * (hi - lo), "maxiter": 200})
                 return float(r.x) if r.fun < v[low] else float(self.ts[low])
         return None
+
+    @property
+    def floor(self) -> float:
+        """The smallest relative change a turn of the curve must make to count: the run's target accuracy on its
+        solution (changes below it are the integration's, not the model's), 1e-9 on rows."""
+        return max(float(self.result.tol), 1e-9) if self.located else 1e-9
 
     def strain_rates(self):
         """(places, strain rates (n, 6)) to read slopes from: on a solution its derivative at the samples; on rows
@@ -260,7 +273,7 @@ def peak_row(g) -> int:
 def phase_transformation(g) -> int | None:
     """The row of the phase transformation of an undrained test read off rows (module docstring), or None."""
     c = Curve(g)
-    t = c.turn(lambda s: s["p"], 1e-9 * max(abs(float(c.rows["p"][0])), 1e-300))
+    t = c.turn(lambda s: s["p"], c.floor * max(abs(float(c.rows["p"][0])), 1e-300))
     return None if t is None else int(t)
 
 
@@ -307,7 +320,7 @@ def triaxial_numbers(g) -> tuple[dict, dict]:
         out["E_sec_1e-5"] = e_small
     if "u_pore" in rows:
         out.update(p_min=c.extreme(lambda s: s["p"], -1.0)[1], u_pore_max=c.extreme(lambda s: s["u_pore"])[1])
-        t = c.turn(lambda s: s["p"], 1e-9 * max(abs(float(rows["p"][0])), 1e-300))
+        t = c.turn(lambda s: s["p"], c.floor * max(abs(float(rows["p"][0])), 1e-300))
         if t is None:
             for name in ("q_pt", "p_pt", "eps_a_pt"):
                 missing[name] = "no phase transformation: p′ did not fall and then rise"
