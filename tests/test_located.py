@@ -293,3 +293,58 @@ def test_a_turn_is_a_change_beyond_the_run_s_accuracy_not_a_wiggle_of_its_interp
     euler = _numbers(gshlab.triaxial(model="vw+igs", material="karlsruhe", drained=False, integrator="euler"))
     assert euler["vw+igs"]["eps_a_pt"] == pytest.approx(ref["eps_a_pt"], rel=0.02)
     assert euler["vw+igs"]["p_pt"] == pytest.approx(ref["p_pt"], rel=0.01)
+
+
+# ---------------------------------------------------------------------------------------------- the root finder and maximiser
+class _Counted:
+    def __init__(self, f):
+        self.f, self.n = f, 0
+
+    def __call__(self, x):
+        self.n += 1
+        return self.f(x)
+
+
+@pytest.mark.parametrize("f, a, b, root", [
+    (lambda x: x ** 3 - 2.0, 1.0, 2.0, 2.0 ** (1 / 3)),
+    (lambda x: -np.sin(x), 2.0, 4.0, np.pi),
+    (lambda x: x ** 10 - 0.5, 0.0, 1.0, 0.5 ** 0.1),  # convex: plain regula falsi keeps b = 1 and never shrinks the bracket
+    (lambda x: 1.0 - np.exp(-40.0 * (x - 0.999)), 0.0, 1.0, 0.999),  # the root at one end of its bracket
+])
+def test_the_root_finder_finds_known_roots_to_its_tolerance_and_stays_on_the_upper_side(f, a, b, root):
+    from gshlab.tests_lab.metrics import LOCATE_TOL, _root
+
+    g = _Counted(f)
+    x = _root(g, a, b, float(f(a)), float(f(b)))
+    assert abs(x - root) <= 2 * LOCATE_TOL * (b - a) + 1e-15
+    assert f(x) >= 0.0  # the returned place is where the curve has reached the level
+    assert g.n <= 40  # Illinois: superlinear on both sides (plain regula falsi: > 5000 on x^10, bracket still 0.07)
+
+
+def test_the_root_finder_returns_an_exact_end_and_ends_on_a_bracket_narrower_than_its_tolerance():
+    from gshlab.tests_lab.metrics import _root
+
+    assert _root(lambda x: x - 0.25, 0.0, 0.25, -0.25, 0.0) == 0.25
+    a, b = 1.0, 1.0 + 1e-7  # a step's bracket late in a run: 1e-12 of it is below the float spacing at t = 1
+    x = _root(lambda x: x - (1.0 + 3e-8), a, b, -3e-8, 7e-8)
+    assert x == pytest.approx(1.0 + 3e-8, abs=1e-15) and x >= 1.0 + 3e-8
+
+
+@pytest.mark.parametrize("f, a, b, top", [
+    (lambda x: 1.0 - (x - 0.3) ** 2, 0.0, 1.0, 0.3),
+    (lambda x: np.sin(x), 0.5, 3.0, np.pi / 2),
+    (lambda x: -np.cosh(x - 0.7), -2.0, 5.0, 0.7),
+    (lambda x: x, 0.0, 1.0, 1.0),  # one-sided: the largest value at an end of the bracket
+    (lambda x: -x, 0.0, 1.0, 0.0),
+    (lambda x: -(x - 1.00003) ** 2, 1.0, 1.0001, 1.00003),  # a bracket of 1e-4 at t = 1 (this hung)
+])
+def test_the_maximiser_finds_known_maxima_to_its_tolerance(f, a, b, top):
+    from gshlab.tests_lab.metrics import _largest
+
+    g = _Counted(f)
+    x, v = _largest(g, a, b)
+    assert a <= x <= b and v == f(x)
+    # at a smooth maximum f is flat to round-off within √eps of it; at an end it is off by its slope times the tolerance
+    assert v >= f(top) - 4 * np.finfo(float).eps * max(1.0, abs(f(top))) - 2e-12 * (b - a)
+    assert abs(x - top) <= 1e-7 * (b - a) + 1e-12
+    assert g.n <= 70  # golden section: ~58 evaluations to 1e-12 of the bracket

@@ -6,8 +6,9 @@ Per test a function ``*_numbers(g) -> (values, missing)``: ``g`` is one model's 
 numpy array); ``values`` holds the numbers the curve has, ``missing`` {name: why} those it has not (a phase
 transformation the path never reached). Units: :mod:`gshlab.tests_lab.units`. On a run that kept its continuous
 solution (triaxial, oedometer and monotonic DSS do) every number is **located** on it (:class:`Curve`): sampled at
-SAMPLES_PER_STEP points of each step and refined by Brent's method inside the samples' bracket, so the output rows
-(``--points``) do not change it; on rows alone the same definitions use linear interpolation between rows.
+SAMPLES_PER_STEP points of each step and refined inside the samples' bracket (a root, or a golden-section search), so
+the output rows (``--points``) do not change it; on rows alone the same definitions use linear interpolation between
+rows.
 
 * **triaxial** — the *peak* is where |η| = |q|/p is largest, or on a plateau (|η| within PLATEAU of its largest value
   from there to the end, over at least PLATEAU_SPAN of the path) where it first comes within PLATEAU of it
@@ -81,8 +82,8 @@ class Curve:
     solution (:mod:`gshlab.engine.solution`, the steps' continuous extensions the rows were filled from).
 
     With a solution every number is **located**: the curve is sampled at SAMPLES_PER_STEP points of every step, and a
-    crossing, largest or smallest value found among the samples is refined on the solution itself (Brent's root
-    finder or minimiser inside the samples' bracket) — it is the same whatever the output rows. Without one (a table
+    crossing, largest or smallest value found among the samples is refined on the solution itself (the Illinois root
+    finder, or golden-section search, inside the samples' bracket) — it is the same whatever the output rows. Without one (a table
     read back, an integrator that keeps none, a cyclic test) the same definitions are applied to the rows, with
     linear interpolation between them. A place on the curve is a time t of the run (a row position without a
     solution); :meth:`at` gives every column there.
@@ -137,12 +138,9 @@ class Curve:
         t, best = float(self.ts[k]), float(v[k])
         lo, hi = self.ts[max(k - 1, 0)], self.ts[min(k + 1, len(self.ts) - 1)]
         if self.located and hi > lo:
-            from scipy.optimize import minimize_scalar
-
-            r = minimize_scalar(lambda x: -sign * self.value(fn, x), bounds=(lo, hi), method="bounded",
-                                options={"xatol": 1e-12 * (hi - lo), "maxiter": 200})
-            if -r.fun > best:
-                t, best = float(r.x), float(-r.fun)
+            x, v = _largest(lambda x: sign * self.value(fn, x), lo, hi)
+            if v > best:
+                t, best = x, v
         return t, sign * best
 
     def crossing(self, fn, level: float, after: float | None = None) -> float | None:
@@ -158,10 +156,7 @@ class Curve:
         lo, hi = float(self.ts[k - 1]), float(self.ts[k])
         if not self.located:
             return lo + (hi - lo) * -v[k - 1] / (v[k] - v[k - 1])
-        from scipy.optimize import brentq
-
-        return float(brentq(lambda x: self.value(fn, x) - level, lo, hi, xtol=1e-13 * (hi - lo) + 1e-300,
-                            rtol=4 * np.finfo(float).eps))
+        return _root(lambda x: self.value(fn, x) - level, lo, hi, float(v[k - 1]), float(v[k]))
 
     def peak(self, fn) -> dict:
         """The peak of ``fn`` ≥ 0: its largest value and where it is reached — where it is largest, or on a
@@ -195,12 +190,8 @@ class Curve:
             elif v[i] - v[low] > floor:
                 if not self.located:
                     return float(self.ts[low])
-                from scipy.optimize import minimize_scalar
-
-                lo, hi = self.ts[low - 1], self.ts[min(low + 1, len(self.ts) - 1)]
-                r = minimize_scalar(lambda x: self.value(fn, x), bounds=(lo, hi), method="bounded",
-                                    options={"xatol": 1e-12 * (hi - lo), "maxiter": 200})
-                return float(r.x) if r.fun < v[low] else float(self.ts[low])
+                x, w = _largest(lambda x: -self.value(fn, x), self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)])
+                return x if -w < v[low] else float(self.ts[low])
         return None
 
     @property
@@ -217,6 +208,64 @@ class Curve:
         eps = np.column_stack([self.rows[f"eps_{i}"] for i in ("11", "22", "33")]) if "eps_11" in self.rows else \
             np.column_stack([self.rows["eps_a"], self.rows["eps_r"], self.rows["eps_r"]])
         return self.ts[1:], np.diff(eps, axis=0)
+
+
+#: a place is located to this fraction of its bracket (two sample intervals at most: a step's half)
+LOCATE_TOL = 1e-12
+
+
+def _tolerance(a: float, b: float) -> float:
+    """LOCATE_TOL of the bracket [a, b], but no finer than a few float spacings at its ends: a bracket of 1e-4 at
+    t ≈ 1 cannot shrink to 1e-16 (a search that waited for it would never end)."""
+    return max(LOCATE_TOL * (b - a), 4.0 * np.finfo(float).eps * max(abs(a), abs(b)))
+
+
+def _root(f, a: float, b: float, fa: float, fb: float) -> float:
+    """The root of f between a (f(a) = fa < 0) and b (f(b) = fb ≥ 0), by the Illinois method (regula falsi that halves
+    the weight of a side that sticks), to LOCATE_TOL of the bracket; where f ≥ 0 at the returned place."""
+    tol = _tolerance(a, b)
+    side = 0
+    for _ in range(200):
+        if fb == 0.0 or b - a <= tol:
+            break
+        x = b - fb * (b - a) / (fb - fa)
+        if not a < x < b:
+            x = 0.5 * (a + b)
+        fx = f(x)
+        if fx >= 0.0:
+            b, fb = x, fx
+            if side == 1:
+                fa *= 0.5
+            side = 1
+        else:
+            a, fa = x, fx
+            if side == -1:
+                fb *= 0.5
+            side = -1
+    return float(b)
+
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def _largest(f, a: float, b: float) -> tuple[float, float]:
+    """(x, f(x)) where f is largest on [a, b] if it has one maximum there: golden-section search to LOCATE_TOL of the
+    bracket (about 60 evaluations; the ends are not evaluated, the caller has them)."""
+    tol = _tolerance(a, b)
+    c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(200):
+        if b - a <= tol:
+            break
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - _GOLDEN * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + _GOLDEN * (b - a)
+            fd = f(d)
+    return (float(c), float(fc)) if fc >= fd else (float(d), float(fd))
 
 
 def headline(test: str, g) -> dict:
