@@ -10,23 +10,37 @@ from hypothesis import strategies as st
 
 import gshlab
 from gshlab.engine.driver import simulate
+from gshlab.engine import segment
 from gshlab.engine.integrators import base as integrator_base
 from gshlab.tests_lab.common import build_model, start_state
 from gshlab.tests_lab.triaxial import triaxial_path
 
 
-def _run(name, material, points, integrator="dopri5", drained=True, keep=True):
-    model = build_model(name, material)
+def _run(name, material, points, integrator="dopri5", drained=True, keep=True, effects=None, axial_strain=0.2):
+    model = build_model(name, material, effects=effects)
     start = start_state({"p0": 100.0}, model, material)
-    return simulate(model, triaxial_path(drained=drained, points=points), start, integrator=integrator,
-                    keep_solution=keep)
+    return simulate(model, triaxial_path(drained=drained, points=points, axial_strain=axial_strain), start,
+                    integrator=integrator, keep_solution=keep)
 
 
 # ---------------------------------------------------------------------------------------------- the solution
-@pytest.mark.parametrize("integrator", ["dopri5", "fehlberg23", "rk4", "sdirk4", "scipy-RK45"])
+@pytest.mark.parametrize("integrator", ["dopri5", "fehlberg23", "rk4", "sdirk4", "radau5", "scipy-RK45"])
 @pytest.mark.parametrize("name", ["vw+igs", "gsh"])
 def test_the_kept_solution_is_the_one_the_rows_were_filled_from(name, integrator):
-    res = _run(name, "karlsruhe", 37, integrator)
+    _check_solution(_run(name, "karlsruhe", 37, integrator))
+
+
+def test_auto_keeps_dopri5_s_steps_and_then_radau5_s():
+    """GSH with dynamic T_g is stiff: auto switches to radau5 inside the segment; the solution is both methods'."""
+    res = _run("gsh", "karlsruhe", 20, "auto", effects="all", axial_strain=0.02)
+    assert res.integrator == "dopri5+radau5"
+    pieces = res.solution.pieces
+    assert [p.collocation is not None for p in pieces] == [False, True]
+    assert pieces[0].end == pytest.approx(res.stiff_from["time"], rel=1e-12) == pieces[1].start
+    _check_solution(res)
+
+
+def _check_solution(res):
     sol = res.solution
     assert sol is not None
     assert np.allclose(sol(res.t), res.y, rtol=1e-12, atol=1e-15)  # every row, the limit row included
@@ -45,11 +59,17 @@ def test_keeping_the_solution_changes_no_step_and_no_row_and_grows_past_its_firs
     kept = _run("vw", "karlsruhe", 50)
     plain = _run("vw", "karlsruhe", 50, keep=False)
     assert plain.solution is None and np.array_equal(kept.y, plain.y) and kept.stats.steps == plain.stats.steps
-    monkeypatch.setattr(integrator_base, "KEPT_STEPS", 3)  # less room than steps: the segment runs again with room
+    # kernel calls of 13 evaluations: room for 14 steps at first, grown between the calls
+    monkeypatch.setattr(segment, "EVALS_PER_CALL", 13)
     again = _run("vw", "karlsruhe", 50)
+    assert again.stats.steps > 14
     assert np.array_equal(again.y, kept.y) and len(again.solution.knots()) == len(kept.solution.knots())
     t = np.linspace(0.0, kept.t[-1], 333)
     assert np.array_equal(again.solution(t), kept.solution(t))
+    # more steps than the most a segment keeps: none kept (the numbers are then read off the rows), the same rows
+    monkeypatch.setattr(integrator_base, "KEPT_STEPS_MAX", 20)
+    capped = _run("vw", "karlsruhe", 50)
+    assert capped.stats.steps > 20 and capped.solution is None and np.array_equal(capped.y, kept.y)
 
 
 def test_the_rows_do_not_steer_the_steps():

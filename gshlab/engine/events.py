@@ -2,9 +2,9 @@
 stresses a step passes through.
 
 G = max(dir·(f − value)/scale over the stop conditions, −margin over the model's limits, the engine's own limits:
-the stress range and a void ratio above 0); a segment ends where G turns non-negative. A step also ends where the stress deviator turns through zero (an
-undrained reversal crosses the isotropic axis mid-segment): the Lode angle is undefined there, so rate forms that
-depend on it have a kink there. Roots are located by the Illinois method on the step fraction θ, recomputing the
+the stress range and a void ratio above 0); a segment ends where G turns non-negative. A step also ends where the
+stress deviator turns through zero (an undrained reversal crosses the isotropic axis mid-segment): the Lode angle is
+undefined there, so rate forms that depend on it have a kink there. Roots are located by the Illinois method on the step fraction θ, recomputing the
 step from its start to θ·h — exact for any method (the state at the root is a real step).
 """
 from __future__ import annotations

@@ -215,8 +215,9 @@ def rk_segment(cp, ev, tab, ctl, blk, floor, y0, D, out_t, Y, Tout, fbuf, ibuf, 
     ``ev``: the EventSpec; ``blk``, ``floor``: block starts and floors of the error norm; ``y0``: the segment's start;
     ``D``: warm start of the strain rate (updated to the last one); ``out_t``: output times from the segment start
     (the last is its end). Y[k], Tout[k] receive the output states and times; ``kept`` (:data:`Kept`) the accepted
-    steps' continuous extensions, as far as it has room (it carries its count from one call to the next). ``fbuf``, ``ibuf``, ``cbuf``: the
-    buffers of :func:`buffer_sizes`, zeros on the first call, carrying the segment from one call to the next.
+    steps' continuous extensions, as far as it has room (its count goes on from one call to the next). ``fbuf``,
+    ``ibuf``, ``cbuf``: the buffers of :func:`buffer_sizes`, zeros on the first call, carrying the segment from one
+    call to the next.
     Returns the fields of a :data:`LoopOutcome` (the counters over the whole segment).
 
     With ``ctl.stiff_check`` > 0 (an explicit tableau whose last two stages are at c = 1) the accepted steps are

@@ -495,7 +495,6 @@ class LabRun:
                 meta["stopped"]["others"] = [dict(x.as_dict(), model=n) for n, x in stops[1:]]
         return meta
 
-
     def _numbers_meta(self, r) -> dict:
         """A run's numbers for its metadata entry: ``metrics`` {name: value}, ``metrics_missing`` {name: why} and
         ``metrics_located`` (true: located on the run's solution, false: read off its rows)."""

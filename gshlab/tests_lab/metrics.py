@@ -83,9 +83,9 @@ class Curve:
 
     With a solution every number is **located**: the curve is sampled at SAMPLES_PER_STEP points of every step, and a
     crossing, largest or smallest value found among the samples is refined on the solution itself (the Illinois root
-    finder, or golden-section search, inside the samples' bracket) — it is the same whatever the output rows. Without one (a table
-    read back, an integrator that keeps none, a cyclic test) the same definitions are applied to the rows, with
-    linear interpolation between them. A place on the curve is a time t of the run (a row position without a
+    finder, or golden-section search, inside the samples' bracket) — it is the same whatever the output rows.
+    Without one (a table read back, a cyclic test, a run that did not keep it) the same definitions are applied to
+    the rows, with linear interpolation between them. A place on the curve is a time t of the run (a row position without a
     solution); :meth:`at` gives every column there.
     """
 

@@ -234,12 +234,11 @@ class RungeKutta(Integrator):
         from ..solution import StepPieces
 
         n = int(kept.count[0])
-        if not len(kept.t0) or n > len(kept.t0):  # (room made before every call: never short; else none kept)
+        if not len(kept.t0) or n > len(kept.t0):  # none asked for, or more steps than KEPT_STEPS_MAX
             return None
         if not n:
             return []
-        return [StepPieces(kept.t0[:n].copy(), kept.h[:n].copy(), kept.t1[:n].copy(), kept.Q[:n].copy(), self.fsal,
-                           self.dense_nodes())]
+        return [StepPieces(kept.t0[:n], kept.h[:n], kept.t1[:n], kept.Q[:n], self.fsal, self.dense_nodes())]
 
     def dense_nodes(self):
         """A collocation method's nodes and quartic of its continuous extension (gshlab.engine.solution.StepPieces);
@@ -268,18 +267,24 @@ class RungeKutta(Integrator):
                               switched=t_s, solution=solution)
 
 
+#: the most steps of one segment whose continuous extensions are kept (~0.8 GB at 19 state variables): a segment
+#: that takes more keeps none, and its numbers are read off the rows (``metrics_located`` false in the JSON)
+KEPT_STEPS_MAX = 1 << 20
+
+
 def _room(kept, ny: int, budget: int):
     """Room for the continuous extensions of the steps the next kernel call may accept (gshlab.engine.segment.Kept):
     ``kept`` (None: a new one) with room for ``budget`` + 1 steps beyond those it holds — a call starts at most
-    ``budget`` evaluations and every accepted step takes one at least. np.empty: memory is taken only as steps are
-    written. ``budget`` < 0: no room (the solution is not kept)."""
+    ``budget`` evaluations and every accepted step takes one at least —, up to KEPT_STEPS_MAX steps (then the kernel
+    only counts them). np.empty: memory is taken only as steps are written. ``budget`` < 0: no room (the solution
+    is not kept)."""
     from ..segment import Kept
     from ..steppers import DENSE_ROWS
 
     n = 0 if kept is None else int(kept.count[0])
-    if kept is not None and (not len(kept.t0) or len(kept.t0) - n > budget):
+    if kept is not None and (not len(kept.t0) or len(kept.t0) - n > budget or len(kept.t0) >= KEPT_STEPS_MAX):
         return kept
-    room = 0 if budget < 0 else max(n + budget + 1, 2 * n)
+    room = 0 if budget < 0 else min(max(n + budget + 1, 2 * n), KEPT_STEPS_MAX)
     new = Kept(np.empty(room), np.empty(room), np.empty(room), np.empty((room, DENSE_ROWS, ny)),
                np.array([n], dtype=np.int64))
     if n:
