@@ -356,7 +356,7 @@ def test_the_root_finder_returns_an_exact_end_and_ends_on_a_bracket_narrower_tha
     (lambda x: -np.cosh(x - 0.7), -2.0, 5.0, 0.7),
     (lambda x: x, 0.0, 1.0, 1.0),  # one-sided: the largest value at an end of the bracket
     (lambda x: -x, 0.0, 1.0, 0.0),
-    (lambda x: -(x - 1.00003) ** 2, 1.0, 1.0001, 1.00003),  # a bracket of 1e-4 at t = 1 (this hung)
+    (lambda x: -(x - 1.00003) ** 2, 1.0, 1.0001, 1.00003),  # a bracket of 1e-4 at t = 1 (golden section hung)
 ])
 def test_the_maximiser_finds_known_maxima_to_its_tolerance(f, a, b, top):
     from gshlab.tests_lab.metrics import _largest
@@ -367,4 +367,11 @@ def test_the_maximiser_finds_known_maxima_to_its_tolerance(f, a, b, top):
     # at a smooth maximum f is flat to round-off within √eps of it; at an end it is off by its slope times the tolerance
     assert v >= f(top) - 4 * np.finfo(float).eps * max(1.0, abs(f(top))) - 2e-12 * (b - a)
     assert abs(x - top) <= 1e-7 * (b - a) + 1e-12
-    assert g.n <= 70  # golden section: ~58 evaluations to 1e-12 of the bracket
+    assert g.n <= 16  # 16 places a call, the bracket 8.5x narrower: 13 calls to 1e-12 of it (golden section: 58)
+
+
+def test_a_curve_still_rising_at_its_end_has_its_largest_value_there_not_an_ulp_before():
+    """GSH's seed-elastic drained triaxial on karlsruhe still hardens at 20 %: the solution an ulp before the end is
+    as high to round-off, and the refinement must not move the peak off the end."""
+    m = _numbers(gshlab.triaxial(model="gsh", material="karlsruhe", points=10))["gsh"]
+    assert m["peak_rising"] and not m["peak_plateau"] and m["eps_a_peak"] == pytest.approx(0.2, abs=1e-15)

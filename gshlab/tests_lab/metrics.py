@@ -6,9 +6,9 @@ Per test a function ``*_numbers(g) -> (values, missing)``: ``g`` is one model's 
 numpy array); ``values`` holds the numbers the curve has, ``missing`` {name: why} those it has not (a phase
 transformation the path never reached). Units: :mod:`gshlab.tests_lab.units`. On a run that kept its continuous
 solution (triaxial, oedometer and monotonic DSS do) every number is **located** on it (:class:`Curve`): sampled at
-SAMPLES_PER_STEP points of each step and refined inside the samples' bracket (a root, or a golden-section search), so
-the output rows (``--points``) do not change it; on rows alone the same definitions use linear interpolation between
-rows.
+SAMPLES_PER_STEP points of each step and refined inside the samples' bracket (a root, or a grid search for a largest
+value), so the output rows (``--points``) do not change it; on rows alone the same definitions use linear
+interpolation between rows.
 
 * **triaxial** — the *peak* is where |η| = |q|/p is largest, or on a plateau (|η| within PLATEAU of its largest value
   from there to the end, over at least PLATEAU_SPAN of the path) where it first comes within PLATEAU of it
@@ -83,7 +83,7 @@ class Curve:
 
     With a solution every number is **located**: the curve is sampled at SAMPLES_PER_STEP points of every step, and a
     crossing, largest or smallest value found among the samples is refined on the solution itself (the Illinois root
-    finder, or golden-section search, inside the samples' bracket) — it is the same whatever the output rows.
+    finder, or a grid search, inside the samples' bracket) — it is the same whatever the output rows.
     Without one (a table read back, a cyclic test, a run that did not keep it) the same definitions are applied to
     the rows, with linear interpolation between them. A place on the curve is a time t of the run (a row position without a
     solution); :meth:`at` gives every column there.
@@ -131,6 +131,9 @@ class Curve:
     def value(self, fn, t) -> float:
         return float(np.asarray(fn(self.at(t)))[0])
 
+    def values(self, fn, t) -> np.ndarray:
+        return np.asarray(fn(self.at(t)), dtype=float)
+
     def extreme(self, fn, sign: float = 1.0) -> tuple[float, float]:
         """(t, fn there) where ``fn`` (of the columns) is largest (``sign`` +1) or smallest (−1)."""
         v = sign * np.asarray(fn(self.s), dtype=float)
@@ -138,8 +141,8 @@ class Curve:
         t, best = float(self.ts[k]), float(v[k])
         lo, hi = self.ts[max(k - 1, 0)], self.ts[min(k + 1, len(self.ts) - 1)]
         if self.located and hi > lo:
-            x, v = _largest(lambda x: sign * self.value(fn, x), lo, hi)
-            if v > best:
+            x, v = _largest(lambda x: sign * self.values(fn, x), lo, hi)
+            if v > _beyond_roundoff(best):
                 t, best = x, v
         return t, sign * best
 
@@ -190,8 +193,8 @@ class Curve:
             elif v[i] - v[low] > floor:
                 if not self.located:
                     return float(self.ts[low])
-                x, w = _largest(lambda x: -self.value(fn, x), self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)])
-                return x if -w < v[low] else float(self.ts[low])
+                x, w = _largest(lambda x: -self.values(fn, x), self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)])
+                return x if w > _beyond_roundoff(-v[low]) else float(self.ts[low])
         return None
 
     @property
@@ -245,27 +248,36 @@ def _root(f, a: float, b: float, fa: float, fb: float) -> float:
     return float(b)
 
 
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+def _beyond_roundoff(v: float) -> float:
+    """A value that a refined extremum must pass to replace the sample ``v``: a few ulps above it. The solution's
+    value next to a sample differs from it by round-off where the curve is flat or the sample is the curve's end (a
+    curve still rising at its end would otherwise have its peak an ulp before it)."""
+    return v + 4.0 * np.finfo(float).eps * abs(v)
+
+
+#: places across a bracket evaluated at once (one evaluation of the solution for all of them) by :func:`_largest`
+LOCATE_POINTS = 16
 
 
 def _largest(f, a: float, b: float) -> tuple[float, float]:
-    """(x, f(x)) where f is largest on [a, b] if it has one maximum there: golden-section search to LOCATE_TOL of the
-    bracket (about 60 evaluations; the ends are not evaluated, the caller has them)."""
+    """(x, f(x)) where f is largest on [a, b] if it has one maximum there; ``f`` takes an array of places. A grid
+    search: LOCATE_POINTS places inside the bracket at once, the bracket narrowed to the two intervals around the
+    best one (by (LOCATE_POINTS + 1)/2 = 8.5 a round), to LOCATE_TOL of the first (13 evaluations of f; golden
+    section needs 58 of one place each, and an evaluation of the solution costs the same for 1 place or 16). The
+    ends are not evaluated: the caller has them."""
     tol = _tolerance(a, b)
-    c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(200):
+    x_best, v_best = a, -math.inf
+    for _ in range(100):
+        x = np.linspace(a, b, LOCATE_POINTS + 2)[1:-1]
+        v = np.asarray(f(x), dtype=float)
+        j = int(np.argmax(v))
+        if v[j] >= v_best:
+            x_best, v_best = float(x[j]), float(v[j])
+        h = (b - a) / (LOCATE_POINTS + 1)
+        a, b = max(a, x_best - h), min(b, x_best + h)
         if b - a <= tol:
             break
-        if fc >= fd:
-            b, d, fd = d, c, fc
-            c = b - _GOLDEN * (b - a)
-            fc = f(c)
-        else:
-            a, c, fc = c, d, fd
-            d = a + _GOLDEN * (b - a)
-            fd = f(d)
-    return (float(c), float(fc)) if fc >= fd else (float(d), float(fd))
+    return x_best, v_best
 
 
 def headline(test: str, g) -> dict:
