@@ -359,15 +359,16 @@ def test_the_root_finder_returns_an_exact_end_and_ends_on_a_bracket_narrower_tha
     (lambda x: -(x - 1.00003) ** 2, 1.0, 1.0001, 1.00003),  # a bracket of 1e-4 at t = 1 (golden section hung)
 ])
 def test_the_maximiser_finds_known_maxima_to_its_tolerance(f, a, b, top):
-    from gshlab.tests_lab.metrics import _largest
+    from gshlab.tests_lab.metrics import EXTREME_TOL, _largest
 
     g = _Counted(f)
     x, v = _largest(g, a, b)
     assert a <= x <= b and v == f(x)
-    # at a smooth maximum f is flat to round-off within √eps of it; at an end it is off by its slope times the tolerance
-    assert v >= f(top) - 4 * np.finfo(float).eps * max(1.0, abs(f(top))) - 2e-12 * (b - a)
+    # at a smooth maximum f is flat to round-off within √eps of it; at an end it is off by its slope (here <= 1)
+    # times the tolerance (the caller compares with its sample there)
+    assert v >= f(top) - 4 * np.finfo(float).eps * max(1.0, abs(f(top))) - 2 * EXTREME_TOL * (b - a)
     assert abs(x - top) <= 1e-7 * (b - a) + 1e-12
-    assert g.n <= 16  # 16 places a call, the bracket 8.5x narrower: 13 calls to 1e-12 of it (golden section: 58)
+    assert g.n <= 8  # 64 places a call, the bracket 32.5x narrower: 6 calls to 1e-9 of it (golden section: 45)
 
 
 def test_a_curve_still_rising_at_its_end_has_its_largest_value_there_not_an_ulp_before():

@@ -172,18 +172,27 @@ class Result:
         from dataclasses import replace
 
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        ends = np.array([self.t[self.segment == k].max() for k in range(int(self.segment.max()) + 1)])
+        ends, cycles = self._segments()
         seg = np.minimum(np.searchsorted(ends, t, side="left"), len(ends) - 1)
-        cyc = np.array([self.cycle[self.segment == k][0] for k in range(len(ends))])[seg]
         # the start row first: lab columns are measured from it (u_pore = σ_r0 − σ_r, ...)
-        like = replace(self, t=np.r_[self.t[0], t], y=np.vstack([self.y[:1], self.solution(t)]),
-                       segment=np.r_[self.segment[0], seg], cycle=np.r_[self.cycle[0], cyc], extra={},
-                       solution=None)
+        like = replace(self, t=np.concatenate([self.t[:1], t]), y=np.vstack([self.y[:1], self.solution(t)]),
+                       segment=np.concatenate([self.segment[:1], seg]),
+                       cycle=np.concatenate([self.cycle[:1], cycles[seg]]), extra={}, solution=None)
         if self.lab_columns is not None:
             like.extra = self.lab_columns(like)
         out = {k: np.asarray(v)[1:] for k, v in like.columns().items()}
         out["step"] = np.interp(t, self.t, np.arange(len(self.t), dtype=float))
         return out
+
+    def _segments(self) -> tuple[np.ndarray, np.ndarray]:
+        """(last time, cycle) of each segment of the rows (made once: the located numbers ask many times)."""
+        got = self.__dict__.get("_segment_table")
+        if got is None or got[2] is not self.t:
+            n = int(self.segment.max()) + 1
+            got = (np.array([self.t[self.segment == k].max() for k in range(n)]),
+                   np.array([self.cycle[self.segment == k][0] for k in range(n)]), self.t)
+            self.__dict__["_segment_table"] = got
+        return got[0], got[1]
 
     def metadata(self) -> dict:
         d = {"model": self.model.label, "name": self.model.name, "integrator": self.integrator, "tol": self.tol}

@@ -45,7 +45,7 @@ class StepPieces:
         return float(self.t1[-1])
 
     def _index(self, t):
-        return np.clip(np.searchsorted(self.t0, t, side="right") - 1, 0, len(self.t0) - 1)
+        return np.minimum(np.maximum(np.searchsorted(self.t0, t, side="right") - 1, 0), len(self.t0) - 1)
 
     def __call__(self, t: np.ndarray, derivative: bool = False) -> np.ndarray:
         k = self._index(t)
@@ -136,7 +136,9 @@ class Solution:
     def __call__(self, t, derivative: bool = False) -> np.ndarray:
         """States (len(t), ny) at the times t (clipped to [start, end]); ``derivative``: dy/dt instead (the right
         derivative at a segment boundary)."""
-        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), self.start, self.end)
+        t = np.minimum(np.maximum(np.atleast_1d(np.asarray(t, dtype=float)), self.start), self.end)
+        if len(self.pieces) == 1:
+            return self.pieces[0](t, derivative)
         starts = np.array([p.start for p in self.pieces])
         which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.pieces) - 1)
         out = None

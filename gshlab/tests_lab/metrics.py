@@ -213,14 +213,17 @@ class Curve:
         return self.ts[1:], np.diff(eps, axis=0)
 
 
-#: a place is located to this fraction of its bracket (two sample intervals at most: a step's half)
+#: a crossing is located to this fraction of its bracket (two sample intervals at most: a step's half)
 LOCATE_TOL = 1e-12
+#: a largest or smallest value to this one: its place is set by its value only to ~√eps of the bracket (the curve
+#: is flat there to round-off), and its value is then the extremum's to round-off
+EXTREME_TOL = 1e-9
 
 
-def _tolerance(a: float, b: float) -> float:
-    """LOCATE_TOL of the bracket [a, b], but no finer than a few float spacings at its ends: a bracket of 1e-4 at
+def _tolerance(a: float, b: float, rel: float = LOCATE_TOL) -> float:
+    """``rel`` of the bracket [a, b], but no finer than a few float spacings at its ends: a bracket of 1e-4 at
     t ≈ 1 cannot shrink to 1e-16 (a search that waited for it would never end)."""
-    return max(LOCATE_TOL * (b - a), 4.0 * np.finfo(float).eps * max(abs(a), abs(b)))
+    return max(rel * (b - a), 4.0 * np.finfo(float).eps * max(abs(a), abs(b)))
 
 
 def _root(f, a: float, b: float, fa: float, fb: float) -> float:
@@ -255,17 +258,17 @@ def _beyond_roundoff(v: float) -> float:
     return v + 4.0 * np.finfo(float).eps * abs(v)
 
 
-#: places across a bracket evaluated at once (one evaluation of the solution for all of them) by :func:`_largest`
-LOCATE_POINTS = 16
+#: places across a bracket evaluated at once (one evaluation of the solution for all of them) by :func:`_largest`:
+#: an evaluation costs ~0.15 ms and 1.4 µs a place (vw), so 64 places, 32.5x narrower a round, take fewest
+LOCATE_POINTS = 64
 
 
 def _largest(f, a: float, b: float) -> tuple[float, float]:
     """(x, f(x)) where f is largest on [a, b] if it has one maximum there; ``f`` takes an array of places. A grid
     search: LOCATE_POINTS places inside the bracket at once, the bracket narrowed to the two intervals around the
-    best one (by (LOCATE_POINTS + 1)/2 = 8.5 a round), to LOCATE_TOL of the first (13 evaluations of f; golden
-    section needs 58 of one place each, and an evaluation of the solution costs the same for 1 place or 16). The
-    ends are not evaluated: the caller has them."""
-    tol = _tolerance(a, b)
+    best one, to EXTREME_TOL of the first (6 evaluations of f; golden section needs 45 of one place each). The ends
+    are not evaluated: the caller has them."""
+    tol = _tolerance(a, b, EXTREME_TOL)
     x_best, v_best = a, -math.inf
     for _ in range(100):
         x = np.linspace(a, b, LOCATE_POINTS + 2)[1:-1]
