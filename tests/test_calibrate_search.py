@@ -158,6 +158,18 @@ def test_a_parameter_at_the_edge_of_the_admissible_set_is_named_in_the_summary(c
     assert "on a bound: hs (upper, 3000)" in summary_head(bounded.report), summary_head(bounded.report)
 
 
+
+def test_a_value_fitted_onto_a_bound_of_zero_is_on_that_bound():
+    """A bound of 0 has no size of its own: GSH's lam1 fitted from 329.6 to 4.5e-16 (range [0, 1e6]) was not named
+    as on its bound, since its nearness was measured against the value itself. The start gives the scale."""
+    from gshlab.studies.calibrate import _on_bound
+
+    assert _on_bound(4.5e-16, 0.0, 1e6, 329.6) == "lower"
+    assert _on_bound(4.5e-16, 0.0, 1e6) is None  # without a start, a tiny value is its own scale
+    assert _on_bound(1.0, 0.0, 1e6, 329.6) is None  # the edge: 1e-3 of the start's scale, 0.33
+    assert _on_bound(2999.0, 1000.0, 3000.0, 2000.0) == "upper" and _on_bound(2900.0, 1000.0, 3000.0) is None
+
+
 # ---------------------------------------------------------------------------------------------- coordinates
 @SETTINGS
 @given(u=st.lists(st.floats(0.0, 1.0), min_size=5, max_size=5), hs=st.floats(1.0, 1e5))

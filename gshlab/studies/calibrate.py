@@ -961,7 +961,8 @@ def _report(head, x, jac, jac_error, r, r0, problem, names, x0, given, lo, hi, c
                        "std_error": std[i],
                        "rel_std_error": (std[i] / abs(v)) if std[i] is not None and v != 0 else None,
                        "bounds": [_finite_or_none(lo[i]), _finite_or_none(hi[i])],
-                       "at_bound": _on_bound(v, lo[i], hi[i]) is not None, "bound": _on_bound(v, lo[i], hi[i])}
+                       "at_bound": _on_bound(v, lo[i], hi[i], given[i]) is not None,
+                       "bound": _on_bound(v, lo[i], hi[i], given[i])}
     edges = _edges(problem, x)
     tests, per_column = _quality(problem, r)
     rms_scaled = _rms_scaled(problem, r)
@@ -1022,13 +1023,16 @@ def _approx(condition: str) -> str:
     return condition
 
 
-def _on_bound(v: float, lo: float, hi: float) -> str | None:
-    """'lower' or 'upper' where ``v`` lies within EDGE of its range's width (or of the bound's size) of a bound."""
+def _on_bound(v: float, lo: float, hi: float, start: float = 0.0) -> str | None:
+    """'lower' or 'upper' where ``v`` lies within EDGE of a bound, measured on the parameter's scale: its range's
+    width, or where that is wider, the size of the bound, the value or the start (a bound of 0 has no size of its
+    own: GSH's lam1 fitted from 329.6 to 4.5e-16 is on its bound 0)."""
     from .search import EDGE
 
     for bound, side in ((lo, "lower"), (hi, "upper")):
         if math.isfinite(bound):
-            size = min(hi - lo, max(abs(bound), abs(v))) if math.isfinite(hi - lo) else max(abs(bound), abs(v))
+            scale = max(abs(bound), abs(v), abs(start))
+            size = min(hi - lo, scale) if math.isfinite(hi - lo) else scale
             if abs(v - bound) <= EDGE * (size or 1.0):
                 return side
     return None
