@@ -10,12 +10,15 @@ One handler serves the three signals, and what it does depends on the phase of t
   turns it into the exit code. Never inside compiled code: a kernel returns to Python at bounded intervals
   (gshlab.engine.segment) and the signal is raised there; nor while numba boxes a value by calling Python (its
   unpickling of a class, whose failure numba does not check), nor while the command's outputs are renamed into
-  place (they are replaced together, gshlab.io): then the signal is made pending again a millisecond later.
+  place (they are replaced together, gshlab.io): then the signal is made pending again a millisecond later, and
+  the command's end handles it if that has not happened yet.
 * ``stopping`` — after the first signal: the cleanup runs to its end, later signals are ignored.
 * ``done`` — the command finished and flushed its outputs (interpreter shutdown): the process ends at once with the
   signal's code; there is nothing left to clean up.
 
-A signal ignored when the process started (``nohup``, a background job's SIGINT) stays ignored. Only the standard
+A signal ignored when the process started (``nohup``, a background job's SIGINT) stays ignored. The program holds
+numpy's BLAS to one thread (:func:`one_thread`): a signal the kernel delivers to a library's thread reaches the main
+thread's handler only at its next bytecode, which at interpreter shutdown may never come. Only the standard
 library is imported here: the handlers are installed before anything else of the command line loads.
 """
 from __future__ import annotations
