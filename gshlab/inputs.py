@@ -57,7 +57,6 @@ def number(v, where: str, low=None, high=None, low_open: bool = False, high_open
     InputError naming ``where``. ``unit``: shown beside the value in the message."""
     if not is_number(v):
         raise InputError(f"{where} must be a {'whole ' if integer else ''}number, got {v!r}")
-    rng = range_text(low, high, low_open, high_open)
     if isinstance(v, numbers.Integral):
         x = int(v)
     else:
@@ -77,6 +76,7 @@ def number(v, where: str, low=None, high=None, low_open: bool = False, high_open
             bad = True
     if bad:
         u = f" {unit}" if unit and unit != "-" else ""
+        rng = range_text(low, high, low_open, high_open)
         where_range = f"its range {rng}" if rng else "the numbers gshlab can compute with"
         raise InputError(f"{where} = {shown(x)}{u} is outside {where_range}")
     return x

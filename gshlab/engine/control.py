@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
+import numpy as np
 
 from ..jit import kernel, scratch6, scratch66
 from ..models import dispatch
@@ -110,6 +111,41 @@ def _closed_form(S, E, xdot, H, lam, s0, m, D, J, LU, piv, va, vb, vt):
     for i in range(6):
         D[i] = va[i] - s * vb[i]
     return STATUS_OK
+
+
+@kernel
+def control_pivot(cp, e, q, D):
+    """Smallest relative pivot of the row-scaled control matrix J = S·H + E of ``cp`` at (e, q) and the strain
+    rate D (H of the rate form's piece there; rows scaled by their largest entry: they mix kPa and strain; 0 for a
+    singular J, gshlab.engine.linalg.lu_factor6)."""
+    S, E = cp.S, cp.E
+    H = scratch66()
+    lam = scratch6()
+    s0 = scratch6()
+    for i in range(6):
+        lam[i] = 0.0
+        s0[i] = 0.0
+        for j in range(6):
+            H[i, j] = 0.0
+    dispatch.form(cp.model_id, cp.params, cp.flags, e, q, D, cp.spin, H, lam, s0)
+    J = scratch66()
+    for i in range(6):
+        big = 0.0  # the row's largest |entry| (NaN if one is)
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += S[i, k] * H[k, j]
+            J[i, j] = acc + E[i, j]
+            v = abs(J[i, j])
+            if v > big or v != v:
+                big = v
+        if big < 1e-300:
+            big = 1e-300
+        for j in range(6):
+            J[i, j] = J[i, j] / big
+    LU = scratch66()
+    piv = np.zeros(6, dtype=np.int64)
+    return lu_factor6(J, LU, piv)
 
 
 @kernel(inline=True)

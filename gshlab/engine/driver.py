@@ -6,6 +6,7 @@ limit or a failure ends the run, and what was computed up to there is kept and l
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, replace
@@ -19,9 +20,10 @@ from .status import (STATUS_LIMIT, STATUS_MAX_STEPS, STATUS_NAMES, STATUS_NO_CON
                      STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, STATUS_STOP, STATUS_TIME_BUDGET,
                      STATUS_UNDERFLOW, STATUS_UNROUTED)
 from .control import ControlProblem
+from .control import control_pivot as pivot_of
 from .events import STRESS_RANGE, EventSpec, event_function
 from .integrators import AUTO, DEFAULT, get_integrator
-from .linalg import SINGULAR_PIVOT, lu_factor6
+from .linalg import SINGULAR_PIVOT
 from .path import NX, Path, Segment, Start, is_real
 from .result import Result, RunStats, Stopped
 from .solution import Solution, shifted
@@ -80,24 +82,30 @@ def state_functional(sig: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def build_problem(model: Model, seg: Segment, y: np.ndarray, max_steps: int = DEFAULT_MAX_STEPS,
                   deadline: float | None = None) -> Problem:
-    e, q = float(y[6]), y[7:]
-    x = state_functional(model.stress(q, e), y)
-    rows = seg.rows()
-    S = np.empty((6, 6))
-    E = np.empty((6, 6))
-    xdot = np.empty(6)
-    for k, (c, ctl) in enumerate(rows):
-        S[k], E[k] = c[:6], c[6:12]
-        if ctl.mode == "hold":
-            xdot[k] = 0.0
-        elif ctl.mode == "by":
-            xdot[k] = ctl.value / seg.duration
-        elif ctl.mode == "rate":
-            xdot[k] = ctl.value
-        else:  # "to": each constraint of the control moves its own component to the target
-            xdot[k] = (ctl.value - float(c @ x)) / seg.duration
+    S, E, xdot, targets = seg.control_arrays()
+    S, E, xdot = S.copy(), E.copy(), xdot.copy()
+    if targets:  # "to": each constraint of the control moves its own component to the target
+        x = state_functional(model.stress(y[7:], float(y[6])), y)
+        for k, c, value in targets:
+            xdot[k] = (value - float(c @ x)) / seg.duration
     control = ControlProblem(int(model.kernel_id), model.param_array, int(model.flags),
                              bool(getattr(model, "piecewise", False)), S, E, xdot, np.asarray(seg.spin, float))
+    nev = len(seg.stops)
+    events = _NO_EVENTS.get(len(model.limits)) if nev == 0 else None
+    if events is None:
+        events = _events(seg, len(model.limits))
+        if nev == 0:
+            _NO_EVENTS[len(model.limits)] = events
+    blk, floor = _norm_blocks(model.internal)
+    return Problem(control, events, blk, floor, max_steps, model, seg, deadline)
+
+
+#: the EventSpec of a segment without stop conditions, by the model's number of limits (its arrays are empty)
+_NO_EVENTS: dict = {}
+
+
+def _events(seg: Segment, nlimits: int) -> EventSpec:
+    """The EventSpec of ``seg``'s stop conditions (and the model's ``nlimits`` margins)."""
     nev = len(seg.stops)
     kind = np.zeros(nev, dtype=np.int64)
     c1 = np.zeros((nev, NX))
@@ -109,13 +117,20 @@ def build_problem(model: Model, seg: Segment, y: np.ndarray, max_steps: int = DE
         kind[i], c1[i], c2[i], val[i], direc[i] = stop.kernel_spec()
         stress_like = bool(np.any(c1[i, :6]))
         scale[i] = abs(val[i]) if val[i] != 0.0 else (1.0 if stress_like else 1e-6)
-    events = EventSpec(kind, c1, c2, val, direc, scale, len(model.limits))
+    return EventSpec(kind, c1, c2, val, direc, scale, nlimits)
+
+
+@functools.lru_cache(maxsize=64)
+def _norm_blocks(internal: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """The block starts of y and their floors in the error norm for a model's ``internal`` variables (the kernels
+    only read them: one pair per layout)."""
     starts = [0, 6, 7]
-    for v in model.internal:
+    for v in internal:
         starts.append(starts[-1] + v.size)
-    blk = np.array(starts, dtype=np.int64)
-    floor = np.array([STRAIN_FLOOR, VOID_FLOOR] + [v.scale for v in model.internal])
-    return Problem(control, events, blk, floor, max_steps, model, seg, deadline)
+    return np.array(starts, dtype=np.int64), np.array([STRAIN_FLOOR, VOID_FLOOR] + [v.scale for v in internal])
+
+
+_ROUTED_IDS: set = set()  # the model ids whose kernels answered (routing is a property of the id)
 
 
 def unrouted(model: Model, y: np.ndarray) -> Stopped | None:
@@ -123,10 +138,13 @@ def unrouted(model: Model, y: np.ndarray) -> Stopped | None:
     internal error of the package, reported before any state is judged through kernels that do not exist."""
     from ..models import dispatch
 
+    if int(model.kernel_id) in _ROUTED_IDS:
+        return None
     H, lam, s0 = np.zeros((6, 6)), np.zeros(6), np.zeros(6)
     piece, _ = dispatch.form(int(model.kernel_id), model.param_array, int(model.flags), float(y[6]),
                              np.ascontiguousarray(y[7:], float), np.zeros(6), np.zeros(3), H, lam, s0)
     if piece >= 0:
+        _ROUTED_IDS.add(int(model.kernel_id))
         return None
     return Stopped(STATUS_NAMES[STATUS_UNROUTED], 0, _unrouted_message(model), "failure")
 
@@ -164,18 +182,19 @@ def initial_vector(model: Model, start: Start) -> np.ndarray:
         sig0 = np.asarray(start.sigma, float)
     except (TypeError, ValueError, OverflowError):
         raise InputError(f"the start stress must be six finite numbers, got {start.sigma!r}") from None
-    if sig0.shape != (6,) or not np.all(np.isfinite(sig0)):
+    if sig0.shape != (6,) or not np.isfinite(sig0).all():
         raise InputError("the start stress must be six finite numbers")
     if np.abs(sig0).max() > 1e7:
         raise InputError(f"the start stress reaches {np.abs(sig0).max():g} kPa: beyond any element test (1e7 kPa)")
     if not (math.isfinite(start.e0) and start.e0 > 0.0):
         raise InputError(f"the start void ratio must be positive, got {start.e0!r}")
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # an overflow is reported below, in words
-        model.check_start(sig0, start.e0)
+        if not model.initial_state_checks:
+            model.check_start(sig0, start.e0)
         q0 = np.asarray(model.initial_state(sig0, start.e0, **start.options), float)
     if q0.shape != (model.nq,):
         raise AssertionError(f"{model.name}.initial_state returned shape {q0.shape}, layout says {model.nq}")
-    if not np.all(np.isfinite(q0)):
+    if not np.isfinite(q0).all():
         raise InputError(f"{model.name}: its state at the start is not finite (an overflow): a parameter is beyond "
                          "the values the model can be computed with")
     return np.concatenate([np.zeros(6), [start.e0], q0])
@@ -211,7 +230,7 @@ def fixed_steps(integ, path: Path, tol: float, max_steps: int) -> list[int]:
 
 def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, tol: float = DEFAULT_TOL,
              max_steps: int = DEFAULT_MAX_STEPS, max_seconds: float | None = None,
-             keep_solution: bool = False) -> Result:
+             keep_solution: bool = False, y0: np.ndarray | None = None) -> Result:
     """Drive ``model`` from ``start`` along ``path``. Never raises for a physical limit: see ``Result.stopped``.
 
     ``tol`` in TOL_RANGE; ``max_steps`` (per segment, accepted and rejected steps) in [1, MAX_STEPS_CAP];
@@ -220,7 +239,9 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     each, gshlab.engine.segment) and between segments. The run's ``stats.seconds`` is the integration alone;
     loading the integrator's kernels (the first run in a process) is ``stats.compile_seconds``. ``keep_solution``:
     keep the steps' continuous extensions as ``Result.solution`` (gshlab.engine.solution; None where the integrator
-    keeps none) — the same steps and rows either way."""
+    keeps none) — the same steps and rows either way. ``y0``: the start vector :func:`initial_vector` made of
+    ``model`` and ``start`` where the caller has it (a lab run checks every start before it runs any), else made
+    here."""
     check_arguments(integrator, tol, max_steps, max_seconds)
     deadline = None if max_seconds is None else time.monotonic() + float(max_seconds)
     integ = get_integrator(integrator)
@@ -228,9 +249,10 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
     stiff_from = None  # auto: the segment and time where it went on with its stiff method
     tol, max_steps = float(tol), int(max_steps)
     steps_per_segment = None if integ.adaptive else fixed_steps(integ, path, tol, max_steps)
-    y = initial_vector(model, start)
+    y = initial_vector(model, start) if y0 is None else y0
     T_total = path.duration
-    ts, ys, segs, cycles = [0.0], [y.copy()], [-1], [path.segments[0].cycle]
+    # the rows, one array per segment (the start row first)
+    ts, ys, segs, cycles = [np.zeros(1)], [y[None, :].copy()], [_filled(1, -1)], [_filled(1, path.segments[0].cycle)]
     stats = RunStats()
     stopped = None
     D = np.zeros(6)
@@ -247,7 +269,7 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
                 break
             check_start_control(model, prob, y)
         elif deadline is not None and time.monotonic() > deadline:
-            stopped = time_budget_stop(model, len(ts) - 1, seg.name or f"segment {k + 1}")
+            stopped = time_budget_stop(model, sum(map(len, ts)) - 1, seg.name or f"segment {k + 1}")
             break
         out_t = seg.duration * np.arange(1, seg.points + 1) / seg.points
         steps = None if steps_per_segment is None else steps_per_segment[k]
@@ -260,25 +282,32 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
         if pieces is not None and (out.solution is not None or out.steps):  # (a segment without steps adds none)
             pieces = None if out.solution is None else pieces + [shifted(p, t0) for p in out.solution]
         n = len(out.t)
-        ts.extend(t0 + out.t)
-        ys.extend(out.y)
-        segs.extend([k] * n)
-        cycles.extend([seg.cycle] * n)
+        ts.append(t0 + out.t)
+        ys.append(out.y)
+        segs.append(_filled(n, k))
+        cycles.append(_filled(n, seg.cycle))
         if n:
             y = out.y[-1].copy()
+            t0 = ts[-1][-1]
         D = out.D
-        t0 = ts[-1]
         if out.status in (STATUS_OK, STATUS_STOP):
             continue
-        stopped = classify_stop(model, prob, out, y, len(ts) - 1, k, fixed_steps=not integ.adaptive)
+        stopped = classify_stop(model, prob, out, y, sum(map(len, ts)) - 1, k, fixed_steps=not integ.adaptive)
         break
-    Y = np.array(ys)
+    Y = np.concatenate(ys)
     if used == AUTO:
         used = integ.explicit.name
     return Result(model=model, path=path, start=start, integrator=used, tol=float(tol), stiff_from=stiff_from,
-                  t=np.array(ts), y=Y, segment=np.array(segs), cycle=np.array(cycles), stats=stats, stopped=stopped,
-                  controls=stacked_controls(controls, len(path.segments)),
+                  t=np.concatenate(ts), y=Y, segment=np.concatenate(segs), cycle=np.concatenate(cycles), stats=stats,
+                  stopped=stopped, controls=stacked_controls(controls, len(path.segments)),
                   solution=Solution(pieces) if pieces else None)
+
+
+def _filled(n: int, k: int) -> np.ndarray:
+    """n copies of the integer k (the rows' segment and cycle)."""
+    a = np.empty(n, dtype=np.int64)
+    a.fill(k)
+    return a
 
 
 def integrate(integ, prob: Problem, y, out_t, tol, T_total, steps, D, stats: RunStats):
@@ -296,7 +325,8 @@ def integrate(integ, prob: Problem, y, out_t, tol, T_total, steps, D, stats: Run
     integ.prepare(prob, y, out_t, tol, T_total, steps, D)
     stats.compile_seconds += time.perf_counter() - tic
     interpreted = not jit.active()
-    cpu, tic = time.process_time(), time.perf_counter()
+    cpu = time.process_time() if interpreted else 0.0  # (a system call: only where it is booked)
+    tic = time.perf_counter()
     out = integ.integrate_segment(prob if budget is None else replace(prob, max_steps=budget), y, out_t, tol,
                                   T_total, steps, D)
     took = time.perf_counter() - tic
@@ -389,8 +419,6 @@ def time_budget_stop(model: Model, row: int, seg_name: str, before: bool = True)
 
 
 def control_pivot(model: Model, prob: Problem, y: np.ndarray, D: np.ndarray) -> float:
-    """Smallest relative pivot of the row-scaled control matrix J = S·H + E at y (0: singular)."""
-    H = model.form(y[7:], y[6], np.asarray(D, float), prob.control.spin)[0]
-    J = prob.control.S @ H + prob.control.E
-    J = J / np.maximum(np.abs(J).max(axis=1, keepdims=True), 1e-300)  # rows mix kPa and strain
-    return float(lu_factor6(J, np.empty((6, 6)), np.empty(6, dtype=np.int64)))
+    """Smallest relative pivot of the row-scaled control matrix J = S·H + E at y (0: singular;
+    gshlab.engine.control.control_pivot, one kernel)."""
+    return float(pivot_of(prob.control, float(y[6]), np.ascontiguousarray(y[7:], float), np.asarray(D, float)))

@@ -214,6 +214,29 @@ class Segment:
         self.__dict__["_rows"] = (key, rows)
         return rows
 
+    def control_arrays(self) -> tuple:
+        """(S, E, ẋ, targets) of :meth:`rows` (made once per set of controls and duration; callers copy before they
+        change them): the six functionals' stress and strain parts as 6 × 6 matrices, the rates of the ``hold``,
+        ``by`` and ``rate`` constraints, and for each ``to`` one (row, functional, target) — its rate depends on
+        the segment's start."""
+        key = (tuple(self.controls), self.duration)
+        cached = self.__dict__.get("_control_arrays")
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        rows = self.rows()
+        S, E, xdot, targets = np.empty((6, 6)), np.empty((6, 6)), np.zeros(6), []
+        for k, (c, ctl) in enumerate(rows):
+            S[k], E[k] = c[:6], c[6:12]
+            if ctl.mode == "by":
+                xdot[k] = ctl.value / self.duration
+            elif ctl.mode == "rate":
+                xdot[k] = ctl.value
+            elif ctl.mode != "hold":
+                targets.append((k, c, ctl.value))
+        arrays = (S, E, xdot, tuple(targets))
+        self.__dict__["_control_arrays"] = (key, arrays)
+        return arrays
+
     def _build_rows(self) -> list[tuple[np.ndarray, Control]]:
         rows: list[tuple[np.ndarray, Control]] = []
         named = set()
@@ -290,6 +313,10 @@ class Start:
         return Start(np.array([sig_a, sig_r, sig_r, 0.0, 0.0, 0.0]), number(e0, "e0"), options)
 
 
+#: the controls of shear components (a path with one keeps the full tensors in its tables)
+_SHEAR = frozenset(f"{x}_{ij}" for x in ("sig", "eps") for ij in ("23", "13", "12", "32", "31", "21"))
+
+
 @dataclass
 class Path:
     segments: list[Segment]
@@ -307,8 +334,13 @@ class Path:
     def has_shear(self) -> bool:
         """Whether any segment controls a shear component or carries spin (then the tables hold the full
         tensors)."""
-        shear = {f"{x}_{ij}" for x in ("sig", "eps") for ij in ("23", "13", "12", "32", "31", "21")}
-        return any(any(s.spin) or any(c.name in shear for c in s.controls) for s in self.segments)
+        for s in self.segments:
+            if any(s.spin):
+                return True
+            for c in s.controls:
+                if c.name in _SHEAR:
+                    return True
+        return False
 
     def describe(self) -> list[dict]:
         out = []

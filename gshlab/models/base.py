@@ -288,6 +288,10 @@ class Model:
             k += v.size
         return out
 
+    #: whether :meth:`initial_state` runs :meth:`check_start` first itself, with every start option (the engine then
+    #: does not run it before: gshlab.engine.driver.initial_vector)
+    initial_state_checks: ClassVar[bool] = False
+
     def initial_state(self, sigma0: np.ndarray, e0: float, **options) -> np.ndarray:
         """Internal state q0 that carries the (compression-positive, kPa) stress ``sigma0`` at void ratio ``e0``."""
         raise NotImplementedError

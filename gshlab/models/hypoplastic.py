@@ -416,7 +416,7 @@ class _Hypoplastic(Model):
 
     def _check_sigma(self, sigma0) -> np.ndarray:
         sig = np.asarray(sigma0, dtype=float)
-        if sig.shape != (6,) or not np.all(np.isfinite(sig)):
+        if sig.shape != (6,) or not np.isfinite(sig).all():
             raise InputError(f"start stress of model {self.name} must be a finite Mandel 6-vector, got {sigma0!r}")
         p = float(sig[:3].sum() / 3.0)
         p_min = self.params["p_min"]
@@ -552,6 +552,8 @@ class VonWolffersdorff(_Hypoplastic):
                 raise InputError("h0 needs the effect igs (intergranular strain) switched on")
             if np.linalg.norm(h) > self.params["R"] * (1.0 + 1e-12):
                 raise InputError(f"|h0| = {np.linalg.norm(h):.3g} exceeds R = {self.params['R']:g}")
+
+    initial_state_checks = True  # the start options' checks come last in check_start
 
     def initial_state(self, sigma0, e0, h0=None) -> np.ndarray:
         self.check_start(sigma0, e0, h0)

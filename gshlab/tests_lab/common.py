@@ -531,9 +531,9 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
         path: Path = path_for(model)
         start: Start = start_for(model, material)
         with blaming_given_parameters(values, model):
-            initial_vector(model, start)
-        cases.append((model, path, start))
-    rows, mem = count_rows(cases)
+            y0 = initial_vector(model, start)
+        cases.append((model, path, start, y0))
+    rows, mem = count_rows([c[:3] for c in cases])
     if _COUNT_ROWS.get():
         raise RowCount(rows, mem)
     refuse_rows(rows, mem, values)
@@ -541,11 +541,12 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
     auto = EffectChoice.parse(values.get("effects")).is_auto
     budget = values.get("max_seconds")
     deadline = None if budget is None else time.monotonic() + budget
-    for model, path, start in cases:
+    for model, path, start, y0 in cases:
         left = None if deadline is None else max(deadline - time.monotonic(), 1e-9)
         with blaming_given_parameters(values, model):
             res = simulate(model, path, start, integrator=values["integrator"], tol=values["tol"],
-                           max_steps=values["max_steps"], max_seconds=left, keep_solution=numbers is not None)
+                           max_steps=values["max_steps"], max_seconds=left, keep_solution=numbers is not None,
+                           y0=y0)
         if extra is not None:
             res.extra.update(extra(res))
             res.lab_columns = extra
@@ -553,7 +554,7 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
         check_calibration_density(res, getattr(model, "material", None))
         if _AUDIT.get():
             interpreted = not jit.consider_switch()  # the audit's kernels: compiled where the run has found it pays
-            cpu = time.process_time()
+            cpu = time.process_time() if interpreted else 0.0
             audit(res, scene, auto=auto, values=values)
             if interpreted:
                 jit.note_interpreted(time.process_time() - cpu)
@@ -650,7 +651,8 @@ def check_void_ratio(res, material: str | None) -> None:
     voids = get_material(material).void_ratio_range if material else None
     if voids is None or len(res.void_ratio) == 0 or {"e_below_ed", "e_above_ei"} & set(res.model.limits):
         return
-    e, p = res.void_ratio, res.stress[:, :3].mean(axis=1)
+    sig = res.stress
+    e, p = res.void_ratio, (sig[:, 0] + sig[:, 1] + sig[:, 2]) / 3.0  # the rows' mean stress (as the table's p)
     out = voids.departure(e, p)
     if out is None:
         return

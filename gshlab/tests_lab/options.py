@@ -17,6 +17,7 @@ Only the standard library is imported here: the CLI builds its commands from the
 """
 from __future__ import annotations
 
+import functools
 import numbers
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
@@ -243,9 +244,19 @@ class LabTest:
     figure: str = "axisym"
     doc: str = ""
 
-    @property
+    @functools.cached_property
     def inputs(self) -> tuple:
         return tuple(o for o in self.options if not o.output)
+
+    @functools.cached_property
+    def _known(self) -> dict:
+        """The input options by name."""
+        return {o.name: o for o in self.inputs}
+
+    @functools.cached_property
+    def _respelled(self) -> tuple:
+        """The input options that have other spellings (aliases, the halves of a pair), in their order."""
+        return tuple(o for o in self.inputs if o.aliases or o.parts)
 
     @property
     def outputs(self) -> tuple:
@@ -259,7 +270,7 @@ class LabTest:
 
     def bind(self, given: dict, source: str = "api") -> dict:
         """Checked values of every input option (defaults for those not given) and ``_given``."""
-        known = {o.name: o for o in self.inputs}
+        known = self._known
         given = self._canonical(given, source)
         unknown = [k for k in given if k not in known]
         if unknown:
@@ -287,7 +298,7 @@ class LabTest:
     def _canonical(self, given: dict, source: str) -> dict:
         """Aliases and the halves of pairs -> the option's own name (both spellings at once is a conflict)."""
         out = {k: v for k, v in given.items() if v is not None}
-        for o in self.inputs:
+        for o in self._respelled:
             for alias in o.aliases:
                 if alias in out:
                     if o.name in out:
