@@ -141,9 +141,11 @@ class Result:
 
         return pd.DataFrame(self.data())
 
-    def data(self) -> dict:
-        """The columns of :meth:`frame` as arrays, in its order (``model`` as one label for every row)."""
-        cols = axisym_columns(self.stress, self.strain)
+    def data(self, axisym: dict | None = None) -> dict:
+        """The columns of :meth:`frame` as arrays, in its order (``model`` as one label for every row); ``axisym``: its
+        axisymmetric columns (:func:`gshlab.tensor.axisym_columns` of its stress and strain) where the caller made
+        them (a sweep, for a batch of runs at once)."""
+        cols = axisym_columns(self.stress, self.strain) if axisym is None else axisym
         data = {"model": self.model.label, "step": np.arange(len(self.t))}
         data.update(cols)
         data["e"] = self.void_ratio

@@ -113,6 +113,8 @@ class PointOutcome:
     summary: list = field(default_factory=list)  # one dict per model
     errors: list = field(default_factory=list)  # dicts: model, status, reason, message
     cycles: object = None  # per-cycle metrics (cyclic)
+    run: object = None  # the lab run, until its table and summary are made (finish_points)
+    models: str = ""  # the point's models as given (its error rows name them)
 
 
 @dataclass
@@ -132,6 +134,8 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
     import numpy as np
     import pandas as pd
 
+    from ..tests_lab.common import Labels
+
     def joined(pairs):
         pairs = [(i, f) for i, f in pairs if f is not None and len(f)]
         if not pairs:
@@ -142,18 +146,23 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
 
     def joined_columns(pairs):
         """The points' tables as one DataFrame: their columns concatenated (every point has the same columns in
-        the same order: the usual case), else through pandas' concat of the points' DataFrames (the union of the
-        columns, NaN where a point has none: as ever)."""
+        the same order: the usual case; a column of labels, gshlab.tests_lab.common.Labels, made one array), else
+        through pandas' concat of the points' DataFrames (the union of the columns, NaN where a point has none: as
+        ever)."""
         pairs = [(i, c) for i, c in pairs if c is not None and len(c["model"])]
         if not pairs:
             return None
         names = list(pairs[0][1])
         if any(list(c) != names for _, c in pairs[1:]):
-            return joined([(i, pd.DataFrame(c)) for i, c in pairs])
+            return joined([(i, pd.DataFrame(_arrays(c))) for i, c in pairs])
         rows = [len(c["model"]) for _, c in pairs]
         data = {"point": np.repeat(np.array([i for i, _ in pairs], dtype=np.int64), rows)}
         for name in names:
-            data[name] = np.concatenate([c[name] for _, c in pairs])
+            parts = [c[name] for _, c in pairs]
+            if all(isinstance(x, Labels) for x in parts):
+                data[name] = Labels.joined(parts).array()
+            else:
+                data[name] = np.concatenate([x.array() if isinstance(x, Labels) else x for x in parts])
         return pd.DataFrame(data)
 
     return Packed(first=outcomes[0].index if outcomes else 0,
@@ -173,55 +182,128 @@ def run_batch(batch: Batch) -> dict:
     """Run the points of one batch (in whatever process this is); never raises for a point."""
     from ..tests_lab.common import reusing_built
 
-    t0 = time.perf_counter()
     with reusing_built():
-        outcomes = [run_point(batch, index, values) for index, values in batch.points]
-    return {"env": worker_environment(), "packed": pack(outcomes, time.perf_counter() - t0)}
+        packed = run_points(batch)
+    return {"env": worker_environment(), "packed": packed}
 
 
-def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
-    import numpy as np
+class _Discard(io.TextIOBase):
+    """Where a point's stderr goes: the lab's warnings are collected per run (the summary's column), not printed."""
 
+    def write(self, s: str) -> int:
+        return len(s)
+
+
+def run_points(batch: Batch, progress=None) -> Packed:
+    """The points of ``batch``, one after another, packed (``progress``: updated after each point). Their tables
+    and summaries are made once every point has run (:func:`finish_points`)."""
     from .. import jit
     from ..tests_lab.common import audit_disabled
 
     test = _test(batch.test)
+    command = batch.command or f"gshlab sweep {test.name}"
+    t0 = time.perf_counter()
+    outcomes = []
+    # the kernel cache's notices are printed (they are about this process, not a point)
+    with jit.messages_to(sys.stderr), contextlib.redirect_stderr(_Discard()), \
+            (contextlib.nullcontext() if batch.audit else audit_disabled()):
+        for index, values in batch.points:
+            outcomes.append(run_point(batch, index, values, test, command))
+            if progress is not None:
+                progress.update(1)
+    finish_points(test, outcomes)
+    return pack(outcomes, time.perf_counter() - t0)
+
+
+def run_point(batch: Batch, index: int, values: tuple, test, command: str) -> PointOutcome:
+    """Run one point of ``batch`` (its lab test ``test``, the run's ``command``), inside :func:`run_points`' context
+    (the run's stderr discarded, the audit on or off as the batch says): its outcome with the run, or its error."""
     out = PointOutcome(index)
     args = apply_point(batch.base_args, batch.axes, values)
+    out.models = _models_text(args)
     try:
-        # the lab's warnings are collected per run (summary column), not printed; the kernel cache's notices are
-        # printed (they are about this process, not the point)
-        with jit.messages_to(sys.stderr), contextlib.redirect_stderr(io.StringIO()), \
-                (contextlib.nullcontext() if batch.audit else audit_disabled()):
-            run = test.lab_run(args, batch.source, batch.command or f"gshlab sweep {test.name}")
-        table = run.columns() if hasattr(run, "columns") else {c: v.to_numpy() for c, v in run.frame().items()}
-    except InputError as e:
-        out.errors.append({"model": _models_text(args), "status": STATUS_ERROR, "reason": "bad_input",
-                           "message": " ".join(str(e).split())})
-        return out
+        out.run = test.lab_run(args, batch.source, command)
     except Exception as e:  # noqa: BLE001 - a point's failure is data, not the end of the sweep
-        out.errors.append({"model": _models_text(args), "status": STATUS_ERROR, "reason": "exception",
-                           "message": f"{type(e).__name__}: {' '.join(str(e).split())}"})
-        return out
+        out.errors.append(_error_row(out.models, e))
+    return out
+
+
+def _error_row(models: str, e: Exception) -> dict:
+    """A point that could not run: bad input (the message as the single run says it) or an exception."""
+    if isinstance(e, InputError):
+        return {"model": models, "status": STATUS_ERROR, "reason": "bad_input", "message": " ".join(str(e).split())}
+    return {"model": models, "status": STATUS_ERROR, "reason": "exception",
+            "message": f"{type(e).__name__}: {' '.join(str(e).split())}"}
+
+
+def finish_points(test, outcomes: list) -> None:
+    """The tables and summary rows of the points that ran (their runs then let go): the axisymmetric columns of all
+    their runs at once (gshlab.tensor.axisym_columns, element by element: each run's the same as its own)."""
+    import numpy as np
+
+    from ..tensor import axisym_columns
+
+    ran = [o for o in outcomes if o.run is not None]
+    results = [r for o in ran if hasattr(o.run, "columns") for r in o.run.results]
+    shared = {}
+    if results:
+        try:
+            cols = axisym_columns(np.concatenate([r.stress for r in results]),
+                                  np.concatenate([r.strain for r in results]))
+        except Exception:  # noqa: BLE001 - each point then makes its own (and reports its own failure)
+            cols = None
+        if cols is not None:
+            ends = np.cumsum([len(r.t) for r in results])
+            for r, b in zip(results, ends):
+                shared[id(r)] = {c: v[b - len(r.t):b] for c, v in cols.items()}
+    for o in ran:
+        run, o.run = o.run, None
+        _finish(test, o, run, [shared.get(id(r)) for r in run.results] if hasattr(run, "columns") else None)
+
+
+def _finish(test, out: PointOutcome, run, axisym: list | None) -> None:
+    """A point's table (``axisym``: its runs' axisymmetric columns, None where not made) and summary rows."""
+    import numpy as np
+
+    from ..tests_lab.common import Labels
+
+    try:
+        if axisym is None:
+            table = {c: v.to_numpy() for c, v in run.frame().items()}
+        else:
+            table = run.columns(None if any(a is None for a in axisym) else axisym)
+    except Exception as e:  # noqa: BLE001 - as a point that could not run
+        out.errors.append(_error_row(out.models, e))
+        return
     status = {}
     for name, s in getattr(run, "stopped", []):
         status[name] = (STATUS_LIMIT if s.kind == "limit" else STATUS_FAILED, s.reason, s.message)
         if s.kind != "limit":
             out.errors.append({"model": name, "status": STATUS_FAILED, "reason": s.reason, "message": s.message})
     models = table["model"]
-    columns = {c: v for c, v in table.items() if c != "model"}
-    status_column = np.full(len(models), STATUS_OK, dtype=object)
-    for name, (st, _, _) in status.items():
-        status_column[models == name] = st
-    table["status"] = status_column
+    if not isinstance(models, Labels):  # a run without LabRun.columns (envelope probes): one label per row
+        models = Labels(tuple(models), (1,) * len(models))
+    # each model's rows: consecutive, in the order of the results (a slice; a mask where two runs share a label)
+    numeric = {c: v for c, v in table.items() if not isinstance(v, Labels) and c != "model"}
+    starts = np.cumsum((0,) + models.counts)
+    by_slice = len(models.values) == len(run.results) == len(set(models.values))
+    labels = None if by_slice else models.array()
+    table["status"] = Labels(tuple(status.get(name, (STATUS_OK,))[0] for name in models.values), models.counts)
     out.columns = table
-    for r in run.results:
+    for k, r in enumerate(run.results):
         name = r.model.label
         st, reason, _ = status.get(name, (STATUS_OK, "", ""))
         row = {"model": name, "status": st, "reason": reason}
-        rows = models == name
-        located = getattr(run, "numbers", None) and getattr(r, "solution", None) is not None
-        row.update(test.headline(r if located else {c: v[rows] for c, v in columns.items()}))
+        if getattr(run, "numbers", None) and getattr(r, "solution", None) is not None:
+            g = r  # its numbers located on the run's solution (gshlab.tests_lab.metrics)
+        elif not by_slice:
+            rows = labels == name
+            g = {c: v[rows] for c, v in numeric.items()}
+        elif len(run.results) == 1:
+            g = numeric
+        else:
+            g = {c: v[starts[k]:starts[k + 1]] for c, v in numeric.items()}
+        row.update(test.headline(g))
         stats = getattr(r, "stats", None)
         if stats is not None:
             row.update(steps=stats.steps, rhs_evals=stats.rhs_evals, error_estimate=stats.error_estimate,
@@ -231,8 +313,14 @@ def run_point(batch: Batch, index: int, values: tuple) -> PointOutcome:
     if "table" in test.tables:
         import pandas as pd
 
-        out.cycles = test.tables["table"][1](pd.DataFrame(table), run)
-    return out
+        out.cycles = test.tables["table"][1](pd.DataFrame(_arrays(table)), run)
+
+
+def _arrays(columns: dict) -> dict:
+    """A point's columns with its labels made arrays (gshlab.tests_lab.common.Labels)."""
+    from ..tests_lab.common import Labels
+
+    return {c: v.array() if isinstance(v, Labels) else v for c, v in columns.items()}
 
 
 def _models_text(args: dict) -> str:
@@ -326,15 +414,8 @@ def _accept(result: dict, batch: Batch, mine: dict) -> Packed:
 def execute_in_process(batches, progress) -> tuple[list, list]:
     from ..tests_lab.common import reusing_built
 
-    packs = []
     with reusing_built():
-        for b in batches:
-            outcomes = []
-            t0 = time.perf_counter()
-            for index, values in b.points:
-                outcomes.append(run_point(b, index, values))
-                progress.update(1)
-            packs.append(pack(outcomes, time.perf_counter() - t0))
+        packs = [run_points(b, progress) for b in batches]
     return packs, [worker_environment()]
 
 

@@ -378,6 +378,27 @@ def jsonable_options(values: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------------------- runs
+class Labels:
+    """A column of one value per run (a model's label, its material, a sweep point's status): ``values[i]`` on the
+    next ``counts[i]`` rows. :meth:`array` makes it the object array a table holds; a sweep joins a batch's before
+    it does (:meth:`joined`), one array per batch instead of one per run."""
+
+    __slots__ = ("values", "counts")
+
+    def __init__(self, values: tuple, counts: tuple):
+        self.values, self.counts = tuple(values), tuple(counts)
+
+    def __len__(self) -> int:
+        return sum(self.counts)
+
+    def array(self) -> np.ndarray:
+        return np.repeat(np.fromiter(self.values, dtype=object, count=len(self.values)), self.counts)
+
+    @staticmethod
+    def joined(parts) -> "Labels":
+        return Labels(tuple(v for p in parts for v in p.values), tuple(n for p in parts for n in p.counts))
+
+
 @dataclass
 class LabRun:
     """Several models through one path: their results, one long table, one metadata record."""
@@ -418,13 +439,15 @@ class LabRun:
         parts = self._columns()
         return Table.joined(parts, self._shared()) if parts else Table({})
 
-    def _columns(self) -> list[dict]:
-        """Each model's columns (:meth:`Result.data`), with the material it ran with (the column ``material``); built
-        once per set of results (the table and the metadata both read them)."""
+    def _columns(self, axisym: list | None = None) -> list[dict]:
+        """Each model's columns (:meth:`Result.data`, its axisymmetric ones from ``axisym`` where given: one dict per
+        result), with the material it ran with (the column ``material``); built once per set of results (the table
+        and the metadata both read them)."""
         key = tuple(id(r) for r in self.results)
         cached = self.__dict__.get("_columns_cache")
         if cached is None or cached[0] != key:
-            out = [dict(r.data(), material=getattr(r.model, "material", "") or "") for r in self.results]
+            out = [dict(r.data(None if axisym is None else axisym[k]), material=getattr(r.model, "material", "") or "")
+                   for k, r in enumerate(self.results)]
             cached = self.__dict__["_columns_cache"] = (key, out)
         return cached[1]
 
@@ -433,21 +456,27 @@ class LabRun:
         parts = self._columns()
         return [c for c in parts[0] if all(c in p for p in parts[1:])] if parts else []
 
-    def columns(self) -> dict:
-        """The columns of :meth:`frame` as arrays (name -> array, in its order; ``model`` and ``material`` one entry
-        per row), joined without pandas: what a sweep point keeps (its table is made once per batch)."""
-        parts = self._columns()
+    def columns(self, axisym: list | None = None) -> dict:
+        """The columns of :meth:`frame` (name -> column, in its order), joined without pandas: what a sweep point
+        keeps (its table is made once per batch; ``axisym``: the results' axisymmetric columns, as
+        :meth:`_columns`). A column of one value per model (``model``, ``material``) is a :class:`Labels`; the
+        others are arrays."""
+        parts = self._columns(axisym)
         if not parts:
             return {}
-        rows = [len(r.t) for r in self.results]
-
-        def column(part, name, n):
-            v = part[name]
-            return np.full(n, v, dtype=object) if np.ndim(v) == 0 else v
-
+        rows = tuple(len(r.t) for r in self.results)
         if len(parts) == 1:
-            return {c: column(parts[0], c, rows[0]) for c in parts[0]}
-        return {c: np.concatenate([column(p, c, n) for p, n in zip(parts, rows)]) for c in self._shared()}
+            return {c: v if isinstance(v, np.ndarray) or np.ndim(v) else Labels((v,), rows)
+                    for c, v in parts[0].items()}
+        out = {}
+        for c in self._shared():
+            vs = [p[c] for p in parts]
+            if not any(isinstance(v, np.ndarray) or np.ndim(v) for v in vs):
+                out[c] = Labels(tuple(vs), rows)
+            else:
+                out[c] = np.concatenate([Labels((v,), (n,)).array() if np.ndim(v) == 0 else v
+                                         for v, n in zip(vs, rows)])
+        return out
 
     def columns_left_out(self) -> list[str]:
         parts = self._columns()
