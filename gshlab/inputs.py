@@ -55,9 +55,10 @@ def number(v, where: str, low=None, high=None, low_open: bool = False, high_open
            integer: bool = False, unit: str = ""):
     """``v`` as a float (an int with ``integer``: whole numbers keep every digit) inside the range, else
     InputError naming ``where``. ``unit``: shown beside the value in the message."""
-    if not is_number(v):
+    exact = type(v) is float  # the usual case: no need to ask the number ABCs
+    if not exact and not is_number(v):
         raise InputError(f"{where} must be a {'whole ' if integer else ''}number, got {v!r}")
-    if isinstance(v, numbers.Integral):
+    if not exact and isinstance(v, numbers.Integral):
         x = int(v)
     else:
         x = float(v)

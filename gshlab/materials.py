@@ -49,7 +49,8 @@ class VoidRatioRange:
         VOID_RATIO_SLACK of a bound is on it."""
         e = np.asarray(e, dtype=float)
         low, high = self.at(p)
-        for side, excess in ((0, low - e), (1, e - high)):
+        for side in (0, 1):
+            excess = low - e if side == 0 else e - high  # (the second side only where the first is inside)
             outside = excess > VOID_RATIO_SLACK
             if outside.any():
                 return int(np.argmax(outside)), side, int(np.argmax(excess))

@@ -174,3 +174,35 @@ def test_the_rows_mean_stress_is_the_mean_numpy_takes():
     for n in (1, 7, 101, 1000):
         s = rng.normal(size=(n, 6)) * 10 ** rng.uniform(-3, 5)
         assert np.array_equal((s[:, 0] + s[:, 1] + s[:, 2]) / 3.0, s[:, :3].mean(axis=1))
+
+
+def test_a_batch_runs_without_the_cycle_collector_and_restores_it():
+    import gc
+
+    from gshlab.studies.sweep import _without_cyclic_gc
+
+    assert gc.isenabled()
+    with _without_cyclic_gc():
+        assert not gc.isenabled()
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with _without_cyclic_gc():
+            pass
+        assert not gc.isenabled()  # as it was
+    finally:
+        gc.enable()
+    with pytest.raises(ZeroDivisionError), _without_cyclic_gc():
+        1 / 0
+    assert gc.isenabled()
+
+
+def test_a_refused_start_names_the_parameters_given_and_the_effects_choice_is_read_once():
+    from gshlab.tests_lab.common import _is_auto
+
+    with pytest.raises(InputError, match=r"outside \[e_d, e_i\].*\(with the parameters given: hs = 2 MPa\)"):
+        gshlab.triaxial(model="vw", params={"hs": 2.0})
+    with pytest.raises(InputError, match=r"outside \[e_d, e_i\] = \[[0-9.]+, [0-9.]+\] at p = 100 kPa$"):
+        gshlab.triaxial(model="vw", e0=3.0)  # no parameters given: the message as the model says it
+    assert _is_auto(("auto",)) and _is_auto(("auto", "igs")) and not _is_auto(("all",)) and not _is_auto(("igs",))
+    assert _is_auto(["auto"])  # a list (unhashable) too

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import math
 import os
 import platform
@@ -163,7 +164,7 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
                 data[name] = Labels.joined(parts).array()
             else:
                 data[name] = np.concatenate([x.array() if isinstance(x, Labels) else x for x in parts])
-        return pd.DataFrame(data)
+        return pd.DataFrame(data, copy=False)  # (the arrays are the batch's own)
 
     return Packed(first=outcomes[0].index if outcomes else 0,
                   frame=joined_columns([(o.index, o.columns) for o in outcomes]),
@@ -205,7 +206,7 @@ def run_points(batch: Batch, progress=None) -> Packed:
     t0 = time.perf_counter()
     outcomes = []
     # the kernel cache's notices are printed (they are about this process, not a point)
-    with jit.messages_to(sys.stderr), contextlib.redirect_stderr(_Discard()), \
+    with jit.messages_to(sys.stderr), contextlib.redirect_stderr(_Discard()), _without_cyclic_gc(), \
             (contextlib.nullcontext() if batch.audit else audit_disabled()):
         for index, values in batch.points:
             outcomes.append(run_point(batch, index, values, test, command))
@@ -213,6 +214,22 @@ def run_points(batch: Batch, progress=None) -> Packed:
                 progress.update(1)
     finish_points(test, outcomes)
     return pack(outcomes, time.perf_counter() - t0)
+
+
+@contextlib.contextmanager
+def _without_cyclic_gc():
+    """Python's cycle collector off while a batch's points run (each of its full passes walks every object of the
+    process, numpy's and pandas' included: 2-3 % of a sweep's time; the points make next to no cycles: 10 objects
+    collected over 2000 points), on again after (as it was)."""
+    import gc
+
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def run_point(batch: Batch, index: int, values: tuple, test, command: str) -> PointOutcome:
@@ -263,8 +280,6 @@ def finish_points(test, outcomes: list) -> None:
 
 def _finish(test, out: PointOutcome, run, axisym: list | None) -> None:
     """A point's table (``axisym``: its runs' axisymmetric columns, None where not made) and summary rows."""
-    import numpy as np
-
     from ..tests_lab.common import Labels
 
     try:
@@ -285,7 +300,7 @@ def _finish(test, out: PointOutcome, run, axisym: list | None) -> None:
         models = Labels(tuple(models), (1,) * len(models))
     # each model's rows: consecutive, in the order of the results (a slice; a mask where two runs share a label)
     numeric = {c: v for c, v in table.items() if not isinstance(v, Labels) and c != "model"}
-    starts = np.cumsum((0,) + models.counts)
+    starts = (0, *itertools.accumulate(models.counts))
     by_slice = len(models.values) == len(run.results) == len(set(models.values))
     labels = None if by_slice else models.array()
     table["status"] = Labels(tuple(status.get(name, (STATUS_OK,))[0] for name in models.values), models.counts)

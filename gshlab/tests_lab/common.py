@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import math
 import threading
 import time
@@ -359,6 +360,20 @@ def _build_models(values: dict, scene: str | None) -> tuple[list[Model], str]:
     return models, start_material
 
 
+def _is_auto(effects) -> bool:
+    """Whether ``--effects`` lets the scene choose (EffectChoice.is_auto; a checked value, a tuple of names, is
+    parsed once)."""
+    try:
+        return _is_auto_of(effects)
+    except TypeError:  # not hashable
+        return EffectChoice.parse(effects).is_auto
+
+
+@functools.lru_cache(maxsize=64)
+def _is_auto_of(effects) -> bool:
+    return EffectChoice.parse(effects).is_auto
+
+
 def pore_pressure(res) -> dict:
     """u_pore = σ_r(start) − σ_r: the excess pore pressure of an undrained test, whose total radial stress (the cell
     pressure) stays at its start value while the effective σ_r changes."""
@@ -466,8 +481,8 @@ class LabRun:
             return {}
         rows = tuple(len(r.t) for r in self.results)
         if len(parts) == 1:
-            return {c: v if isinstance(v, np.ndarray) or np.ndim(v) else Labels((v,), rows)
-                    for c, v in parts[0].items()}
+            return {c: v if isinstance(v, np.ndarray) or (not isinstance(v, str) and np.ndim(v)) else
+                    Labels((v,), rows) for c, v in parts[0].items()}
         out = {}
         for c in self._shared():
             vs = [p[c] for p in parts]
@@ -567,7 +582,7 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
         raise RowCount(rows, mem)
     refuse_rows(rows, mem, values)
     run = LabRun(command, options=jsonable_options(values), scene=scene, numbers=numbers)
-    auto = EffectChoice.parse(values.get("effects")).is_auto
+    auto = _is_auto(values.get("effects"))
     budget = values.get("max_seconds")
     deadline = None if budget is None else time.monotonic() + budget
     for model, path, start, y0 in cases:
@@ -593,16 +608,25 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
     return run
 
 
-@contextlib.contextmanager
-def blaming_given_parameters(values: dict, model: Model):
+class blaming_given_parameters:  # noqa: N801 - used as a context manager, like contextlib's (and cheaper per run)
     """A start the model refuses (bad input) names the parameters the user gave it, the likely cause (an absurd
     ``--param A0=1e300`` makes the start state overflow)."""
-    try:
-        yield
-    except InputError as e:
-        given = split_overrides([model.label], values.get("params")).get(model.label) or {}
+
+    __slots__ = ("values", "model")
+
+    def __init__(self, values: dict, model: Model):
+        self.values, self.model = values, model
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, e, tb):
+        if kind is None or not issubclass(kind, InputError):
+            return False
+        model = self.model
+        given = split_overrides([model.label], self.values.get("params")).get(model.label) or {}
         if not given:
-            raise
+            return False
         units = {p.name: p.unit for p in type(model).parameters}
         text = ", ".join(f"{k} = {v:g}{' ' + units[k] if units.get(k) not in (None, '', '-') else ''}"
                          for k, v in given.items())
