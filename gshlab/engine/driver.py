@@ -271,7 +271,7 @@ def simulate(model: Model, path: Path, start: Start, integrator: str = DEFAULT, 
         elif deadline is not None and time.monotonic() > deadline:
             stopped = time_budget_stop(model, sum(map(len, ts)) - 1, seg.name or f"segment {k + 1}")
             break
-        out_t = seg.duration * np.arange(1, seg.points + 1) / seg.points
+        out_t = seg.output_times()
         steps = None if steps_per_segment is None else steps_per_segment[k]
         out = integrate(integ, prob, y, out_t, tol, T_total, steps, D, stats)
         stats.add(out)

@@ -237,6 +237,15 @@ class Segment:
         self.__dict__["_control_arrays"] = (key, arrays)
         return arrays
 
+    def output_times(self) -> np.ndarray:
+        """The times of the segment's output rows from its start, duration·k/points for k = 1 … points (made once per
+        duration and points; the engine only reads them)."""
+        key = (self.duration, self.points)
+        cached = self.__dict__.get("_output_times")
+        if cached is None or cached[0] != key:
+            cached = self.__dict__["_output_times"] = (key, self.duration * np.arange(1, self.points + 1) / self.points)
+        return cached[1]
+
     def _build_rows(self) -> list[tuple[np.ndarray, Control]]:
         rows: list[tuple[np.ndarray, Control]] = []
         named = set()

@@ -154,7 +154,7 @@ class Result:
         if self.path.has_shear:  # a path with shear keeps the full tensors (the axisymmetric columns do not say it)
             for k, v in tensor_columns(self.stress, self.strain).items():
                 data.setdefault(k, v)
-        if np.any(self.cycle > 0) and "cycle" not in data:
+        if (np.asarray(self.cycle) > 0).any() and "cycle" not in data:
             data["cycle"] = self.cycle
         data["time"] = self.t
         data["segment"] = self.segment
