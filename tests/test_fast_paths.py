@@ -72,8 +72,11 @@ def test_control_arrays_are_the_rows_and_a_to_target_follows_the_start():
         for k, _, _ in targets:
             assert prob.control.xdot[k] == pytest.approx((150.0 - p0) / 100.0, rel=1e-12)
     assert prob.control.S is not S and prob.control.xdot is not xdot  # each problem its own arrays
-    seg.duration = 50.0  # a changed segment gets its own rates
+    seg.duration = 50.0  # a changed segment gets its own rates, and output times
     assert seg.control_arrays()[2][0] == 0.01 / 50.0
+    assert np.array_equal(seg.output_times(), 50.0 * np.arange(1, 6) / 5)
+    seg.points = 4
+    assert np.array_equal(seg.output_times(), 50.0 * np.arange(1, 5) / 4)
 
 
 def _pivot_numpy(model, cp, y, D):
