@@ -9,6 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gshlab
+from gshlab import jit
 from gshlab.engine.driver import simulate
 from gshlab.engine import segment
 from gshlab.engine.integrators import base as integrator_base
@@ -341,6 +342,16 @@ def test_the_root_finder_finds_known_roots_to_its_tolerance_and_stays_on_the_upp
     assert g.n <= 40  # Illinois: superlinear on both sides (plain regula falsi: > 5000 on x^10, bracket still 0.07)
 
 
+def test_the_root_finder_confirms_a_step_that_lands_on_the_root_at_once():
+    """|ε_a| of a strain-controlled path is linear in t: regula falsi lands on its crossing in one step (a hair below
+    it); the next step is half the tolerance above, not 41 bisections from the far end of the bracket."""
+    from gshlab.tests_lab.metrics import LOCATE_TOL, _root
+
+    g = _Counted(lambda x: x * 1e-5 - 1e-5 - 3e-21)
+    x = _root(g, 0.0, 20.0, -1e-5, 19e-5)
+    assert g.n <= 3 and 1.0 <= x <= 1.0 + 20.0 * LOCATE_TOL
+
+
 def test_the_root_finder_returns_an_exact_end_and_ends_on_a_bracket_narrower_than_its_tolerance():
     from gshlab.tests_lab.metrics import _root
 
@@ -376,3 +387,27 @@ def test_a_curve_still_rising_at_its_end_has_its_largest_value_there_not_an_ulp_
     as high to round-off, and the refinement must not move the peak off the end."""
     m = _numbers(gshlab.triaxial(model="gsh", material="karlsruhe", points=10))["gsh"]
     assert m["peak_rising"] and not m["peak_plateau"] and m["eps_a_peak"] == pytest.approx(0.2, abs=1e-15)
+
+
+@pytest.mark.skipif(not jit.active(), reason="the interpreted kernels only (GSHLAB_JIT=0 or no numba)")
+@pytest.mark.parametrize("form", ["quadratic", "hermite", "collocation"])
+def test_the_compiled_evaluation_of_kept_steps_is_their_array_form_bit_for_bit(form, monkeypatch):
+    """StepPieces evaluates a compiled loop (gshlab.engine.solution.pieces_at) where the kernels are compiled and its
+    array form where they are not: the located numbers are the same either way, to the last bit."""
+    from gshlab.engine import solution
+    from gshlab.engine.solution import StepPieces
+
+    rng = np.random.default_rng(11)
+    n, ny = 40, 19
+    h = 10.0 ** rng.uniform(-6, 0, n)
+    t0 = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+    Q = rng.standard_normal((n, 5, ny)) * 10.0 ** rng.uniform(-8, 3, (n, 5, ny))
+    nodes = np.array([0.155, 0.645, 0.8, -1.3, 1.9, -0.7]) if form == "collocation" else None
+    pieces = StepPieces(t0, h, t0 + h, Q, form == "hermite", nodes)
+    t = np.sort(np.concatenate([rng.uniform(0.0, t0[-1] + h[-1], 300), t0, t0 + h]))
+    for derivative in (False, True):
+        compiled = pieces(t, derivative)
+        with monkeypatch.context() as m:
+            m.setattr(solution.jit, "active", lambda: False)
+            array = pieces(t, derivative)
+        assert np.array_equal(compiled, array), (form, derivative, np.max(np.abs(compiled - array)))

@@ -1,11 +1,16 @@
 """The result of one run: states at the output points, the cost, and why it stopped (if it did)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..tensor import axisym_columns, tensor_columns
+
+#: the columns of :func:`gshlab.tensor.axisym_columns` and :func:`gshlab.tensor.tensor_columns`, in their order
+_AXISYM = tuple(axisym_columns(np.ones((1, 6)), np.zeros((1, 6))))
+_TENSOR = tuple(tensor_columns(np.ones((1, 6)), np.zeros((1, 6))))
 
 #: the SPEC columns of triaxial, oedometer and cyclic CSVs, in order (u_pore and cycle are added where they apply)
 BASE_COLUMNS = ["model", "step", "eps_a", "eps_r", "eps_v", "eps_q", "sig_a", "sig_r", "p", "q", "eta", "e"]
@@ -127,12 +132,7 @@ class Result:
     def stress(self) -> np.ndarray:
         """(n, 6) Mandel stress, compression positive, kPa."""
         if "_stress" not in self.__dict__:
-            from .rhs import stress_rows
-
-            m = self.model
-            out = np.zeros((len(self.y), 6))
-            stress_rows(int(m.kernel_id), m.param_array, int(m.flags), np.ascontiguousarray(self.y, float), out)
-            self.__dict__["_stress"] = out
+            self.__dict__["_stress"] = stress_of(self.model, self.y)
         return self.__dict__["_stress"]
 
     def frame(self):
@@ -168,23 +168,29 @@ class Result:
         del data["model"]
         return data
 
-    def columns_at(self, t) -> dict:
+    def columns_at(self, t) -> "ColumnsAt":
         """The columns of :meth:`columns` at the times ``t`` on the run's continuous solution (``solution`` must be
-        kept), the lab's own columns (``lab_columns``) included; ``step`` is then the fractional row position."""
-        from dataclasses import replace
+        kept), the lab's own columns (``lab_columns``) included, as floats; ``step`` is then the fractional row
+        position. Each group of columns is made when one of them is first read (a located number reads a few)."""
+        return ColumnsAt(self, np.atleast_1d(np.asarray(t, dtype=float)))
 
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        ends, cycles = self._segments()
-        seg = np.minimum(np.searchsorted(ends, t, side="left"), len(ends) - 1)
-        # the start row first: lab columns are measured from it (u_pore = σ_r0 − σ_r, ...)
-        like = replace(self, t=np.concatenate([self.t[:1], t]), y=np.vstack([self.y[:1], self.solution(t)]),
-                       segment=np.concatenate([self.segment[:1], seg]),
-                       cycle=np.concatenate([self.cycle[:1], cycles[seg]]), extra={}, solution=None)
-        if self.lab_columns is not None:
-            like.extra = self.lab_columns(like)
-        out = {k: np.asarray(v)[1:] for k, v in like.columns().items()}
-        out["step"] = np.interp(t, self.t, np.arange(len(self.t), dtype=float))
-        return out
+    def column_sources(self) -> dict:
+        """Column of :meth:`columns` -> the group that makes it (step, axisym, state, lab, tensor, model), in its
+        order and as :meth:`data` lets a later group's column replace an earlier one's (made once)."""
+        got = self.__dict__.get("_column_sources")
+        if got is None or got[1] is not self.t:
+            src = {"step": "step", **dict.fromkeys(_AXISYM, "axisym"), "e": "state"}
+            src.update(dict.fromkeys(self.extra, "lab"))
+            if self.path.has_shear:
+                for k in _TENSOR:
+                    src.setdefault(k, "tensor")
+            if (np.asarray(self.cycle) > 0).any() and "cycle" not in src:
+                src["cycle"] = "state"
+            src.update(time="state", segment="state")
+            src.update(dict.fromkeys(self.model.extra_columns(self.state[:1], self.void_ratio[:1]), "model"))
+            got = (src, self.t)
+            self.__dict__["_column_sources"] = got
+        return got[0]
 
     def _segments(self) -> tuple[np.ndarray, np.ndarray]:
         """(last time, cycle) of each segment of the rows (made once: the located numbers ask many times)."""
@@ -217,3 +223,69 @@ class Result:
         if self.calibrated_at is not None:
             d["calibrated_at"] = dict(self.calibrated_at)
         return d
+
+
+def stress_of(model, y: np.ndarray) -> np.ndarray:
+    """(n, 6) Mandel stress, compression positive, kPa, of the model's engine states y (n, 7 + nq)."""
+    from .rhs import stress_rows
+
+    out = np.zeros((len(y), 6))
+    stress_rows(int(model.kernel_id), model.param_array, int(model.flags), np.ascontiguousarray(y, float), out)
+    return out
+
+
+class ColumnsAt(Mapping):
+    """:meth:`Result.columns_at`: the columns of a run at times on its solution, made by the same formulas as the
+    rows' (:meth:`Result.data` of a result whose rows are the run's start and those times: lab columns are measured
+    from the start), each group when first read — the axisymmetric ones, the lab's, the full tensors, the model's
+    state columns."""
+
+    def __init__(self, result: Result, t: np.ndarray):
+        self._result, self._t, self._made, self._rows = result, t, {}, None
+        # the start row first: lab columns are measured from it (u_pore = σ_r0 − σ_r, ...)
+        self._y = np.vstack([result.y[:1], result.solution(t)])
+        self._sources = result.column_sources()
+
+    @property
+    def _like(self) -> Result:
+        """The run with the start and these times as its rows (made when a group needs more than the states)."""
+        if self._rows is None:
+            state = self._group("state")
+            self._rows = replace(self._result, t=state["time"], y=self._y, segment=state["segment"],
+                                 cycle=state["cycle"], extra={}, solution=None)
+        return self._rows
+
+    def __len__(self) -> int:
+        return len(self._sources)
+
+    def __iter__(self):
+        return iter(self._sources)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        got = self._made.get(name)
+        if got is None:
+            source = self._sources[name]  # KeyError: not a column
+            for k, v in self._group(source).items():
+                if self._sources.get(k) == source:
+                    self._made[k] = np.asarray(v, dtype=float)[1:]
+            got = self._made[name]
+        return got
+
+    def _group(self, source: str) -> dict:
+        r = self._result
+        t = np.concatenate([r.t[:1], self._t])
+        if source == "step":
+            return {"step": np.interp(t, r.t, np.arange(len(r.t), dtype=float))}
+        if source == "axisym":
+            return axisym_columns(stress_of(r.model, self._y), self._y[:, :6])
+        if source == "state":
+            ends, cycles = r._segments()
+            seg = np.minimum(np.searchsorted(ends, self._t, side="left"), len(ends) - 1)
+            return {"e": self._y[:, 6], "cycle": np.concatenate([r.cycle[:1], cycles[seg]]), "time": t,
+                    "segment": np.concatenate([r.segment[:1], seg])}
+        like = self._like
+        if source == "lab":
+            return r.lab_columns(like)
+        if source == "tensor":
+            return tensor_columns(like.stress, like.strain)
+        return r.model.extra_columns(like.state, like.void_ratio)

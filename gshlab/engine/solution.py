@@ -23,6 +23,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import jit
+from ..jit import kernel
+
+#: the forms of a step's continuous extension (the module docstring): quadratic, cubic Hermite (first-same-as-last
+#: tableaus), collocation
+FORM_QUADRATIC, FORM_HERMITE, FORM_COLLOCATION = 0, 1, 2
+_NO_NODES = np.zeros(6)
+
 
 @dataclass
 class StepPieces:
@@ -49,6 +57,13 @@ class StepPieces:
 
     def __call__(self, t: np.ndarray, derivative: bool = False) -> np.ndarray:
         k = self._index(t)
+        if jit.active():  # compiled: one loop (the same operations as the array form below)
+            form = FORM_COLLOCATION if self.collocation is not None else FORM_HERMITE if self.fsal else FORM_QUADRATIC
+            out = np.empty((len(t), self.Q.shape[2]))
+            pieces_at(form, derivative, self.t0, self.h, np.ascontiguousarray(self.Q),
+                      _NO_NODES if self.collocation is None else np.ascontiguousarray(self.collocation, dtype=float),
+                      np.ascontiguousarray(t, dtype=float), k, out)
+            return out
         h = self.h[k]
         th = ((t - self.t0[k]) / h)[:, None]
         Q = self.Q[k]
@@ -81,6 +96,49 @@ class StepPieces:
     def knots(self) -> np.ndarray:
         """The step boundaries (start of each step and the last end)."""
         return np.append(self.t0, self.t1[-1])
+
+
+@kernel(counted=False)
+def pieces_at(form, derivative, t0, h, Q, nodes, t, k, out):
+    """out[i] = y(t[i]) (``derivative``: dy/dt) on the kept step k[i] (start t0, size h, coefficient rows Q) in the
+    extension's ``form`` (``nodes``: a collocation's c1, c2, ω1…ω4): :class:`StepPieces`' array form, place by place,
+    with the same operations in the same order (the same numbers bit for bit; tests/test_located.py holds them
+    equal)."""
+    for i in range(t.size):
+        j = k[i]
+        hj = h[j]
+        th = (t[i] - t0[j]) / hj
+        if form == FORM_COLLOCATION:
+            c1m1 = nodes[0] - 1.0
+            c2m1 = nodes[1] - 1.0
+            s = th - 1.0
+            om = th * (nodes[2] + th * (nodes[3] + th * (nodes[4] + th * nodes[5])))
+            dom = nodes[2] + th * (2.0 * nodes[3] + th * (3.0 * nodes[4] + th * 4.0 * nodes[5]))
+            for m in range(out.shape[1]):
+                u = Q[j, 2, m] + (s - c1m1) * Q[j, 3, m]
+                v = Q[j, 1, m] + (s - c2m1) * u
+                if derivative:
+                    dv = u + (s - c2m1) * Q[j, 3, m]
+                    out[i, m] = (v + s * dv + dom * Q[j, 4, m]) / hj
+                else:
+                    out[i, m] = Q[j, 0, m] + s * v + om * Q[j, 4, m]
+        elif form == FORM_HERMITE:
+            a = th * (th - 1.0)
+            da = 2.0 * th - 1.0
+            for m in range(out.shape[1]):
+                d = Q[j, 1, m]
+                inner = (1.0 - 2.0 * th) * d + (th - 1.0) * Q[j, 2, m] + th * Q[j, 3, m]
+                if derivative:
+                    out[i, m] = (d + da * inner + a * (-2.0 * d + Q[j, 2, m] + Q[j, 3, m])
+                                 + 2.0 * a * da * Q[j, 4, m]) / hj
+                else:
+                    out[i, m] = Q[j, 0, m] + th * d + a * inner + a * a * Q[j, 4, m]
+        else:
+            for m in range(out.shape[1]):
+                if derivative:
+                    out[i, m] = (Q[j, 2, m] + 2.0 * th * Q[j, 3, m]) / hj
+                else:
+                    out[i, m] = Q[j, 0, m] + th * Q[j, 2, m] + th * th * Q[j, 3, m]
 
 
 @dataclass

@@ -50,6 +50,7 @@ interpolation between rows.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -87,11 +88,19 @@ class Curve:
     Without one (a table read back, a cyclic test, a run that did not keep it) the same definitions are applied to
     the rows, with linear interpolation between them. A place on the curve is a time t of the run (a row position without a
     solution); :meth:`at` gives every column there.
+
+    Each number is found by a **search**, a generator that asks for a function of the columns at some places and
+    is sent its values there (``yield [(fn, places), ...]`` receives ``[values, ...]``; ``fn`` None: the columns
+    themselves) and returns what it found: :meth:`run` answers a search, :func:`together` runs several side by
+    side as one, so that all of them cost one evaluation of the solution a round (vw, compiled kernels: ~55 µs
+    whatever its places, ~0.07 µs a place for a column of stress). ``extreme``, ``crossing``, ``peak``, ``turn`` and
+    ``value`` run their ``*_search`` alone; a largest or smallest value of a :func:`shared` function is found once.
     """
 
     def __init__(self, rows, result=None):
         self.rows = _numeric(rows)
         self.result = result if result is not None and getattr(result, "solution", None) is not None else None
+        self._found, self._busy = {}, set()  # extremes of shared functions found, and being searched for
         n = len(next(iter(self.rows.values())))
         if self.result is None:
             self.ts = np.arange(n, dtype=float)
@@ -104,9 +113,14 @@ class Curve:
 
     @classmethod
     def of(cls, g):
-        """The curve of a run's result (its rows and solution) or of a table of one model's rows."""
+        """The curve of a run's result (its rows and solution; made once per result) or of a table of one model's
+        rows."""
         if hasattr(g, "columns_at"):
-            return cls(g.columns(), g)
+            made = g.__dict__.get("_curve")
+            if made is None or made[1] is not g.t:
+                made = (cls(g.columns(), g), g.t)
+                g.__dict__["_curve"] = made
+            return made[0]
         return g if isinstance(g, Curve) else cls(g)
 
     @property
@@ -125,28 +139,73 @@ class Curve:
         """Every column at the places t."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if self.located:
-            return _numeric(self.result.columns_at(t))
+            return self.result.columns_at(t)
         return {k: np.interp(t, self.ts, v) for k, v in self.rows.items()}
 
-    def value(self, fn, t) -> float:
-        return float(np.asarray(fn(self.at(t)))[0])
+    def run(self, search):
+        """What a search of this curve finds: each of its rounds of asking answered by one call of :meth:`at`."""
+        try:
+            ask, idle = search.send(None), 0
+            while True:
+                idle = 0 if ask else idle + 1
+                if idle > 1:  # only searches waiting for another that is not running
+                    raise RuntimeError("a search of a curve waits for one that is not running")
+                ask = search.send(self._answer(ask) if ask else [])
+        except StopIteration as done:
+            return done.value
 
-    def values(self, fn, t) -> np.ndarray:
-        return np.asarray(fn(self.at(t)), dtype=float)
+    def _answer(self, ask: list) -> list:
+        """Each (fn, places) of ``ask`` answered from one evaluation at all of their places: fn of the columns at its
+        own places (a column is made for all places when one first reads it; the solution is evaluated place by
+        place, so the values are what an evaluation at those places alone gives)."""
+        if len(ask) == 1:
+            fn, t = ask[0]
+            cols = self.at(t)
+            return [cols if fn is None else np.asarray(fn(cols), dtype=float)]
+        cols = self.at(np.concatenate([t for _, t in ask]))
+        out, k = [], 0
+        for fn, t in ask:
+            part = _Rows(cols, slice(k, k + len(t)))
+            k += len(t)
+            out.append(dict(part) if fn is None else np.asarray(fn(part), dtype=float))
+        return out
 
-    def extreme(self, fn, sign: float = 1.0) -> tuple[float, float]:
+    # searches (the class docstring) and each run alone
+    def value_search(self, fn, t):
+        """fn at the place t (a float)."""
+        v = yield from _ask(fn, t)
+        return float(v[0])
+
+    def at_search(self, t):
+        """Every column at the place t (arrays of one value)."""
+        return (yield from _ask(None, t))
+
+    def extreme_search(self, fn, sign: float = 1.0):
         """(t, fn there) where ``fn`` (of the columns) is largest (``sign`` +1) or smallest (−1)."""
-        v = sign * np.asarray(fn(self.s), dtype=float)
-        k = int(np.argmax(v))
-        t, best = float(self.ts[k]), float(v[k])
-        lo, hi = self.ts[max(k - 1, 0)], self.ts[min(k + 1, len(self.ts) - 1)]
-        if self.located and hi > lo:
-            x, v = _largest(lambda x: sign * self.values(fn, x), lo, hi)
-            if v > _beyond_roundoff(best):
-                t, best = x, v
+        key = (fn, sign)
+        while key in self._busy:  # the same search is running beside this one (:func:`together`): wait for it
+            yield []
+        if key in self._found:
+            return self._found[key]
+        remember = fn in _SHARED  # the next search for it is answered at once
+        if remember:
+            self._busy.add(key)
+        try:
+            v = sign * np.asarray(fn(self.s), dtype=float)
+            k = int(np.argmax(v))
+            t, best = float(self.ts[k]), float(v[k])
+            lo, hi = self.ts[max(k - 1, 0)], self.ts[min(k + 1, len(self.ts) - 1)]
+            if self.located and hi > lo:
+                x, v = yield from self._through(_largest_steps(lo, hi), fn, lambda v: sign * v)
+                if v > _beyond_roundoff(best):
+                    t, best = x, v
+            if remember:
+                self._found[key] = (t, sign * best)
+        finally:
+            self._busy.discard(key)
         return t, sign * best
 
-    def crossing(self, fn, level: float, after: float | None = None) -> float | None:
+    def crossing_search(self, fn, level: float, after: float | None = None):
         """The first t (from ``after``, default the start) where ``fn`` reaches ``level`` from below, or None."""
         v = np.asarray(fn(self.s), dtype=float) - level
         ok = self.ts >= (self.start if after is None else after)
@@ -159,24 +218,25 @@ class Curve:
         lo, hi = float(self.ts[k - 1]), float(self.ts[k])
         if not self.located:
             return lo + (hi - lo) * -v[k - 1] / (v[k] - v[k - 1])
-        return _root(lambda x: self.value(fn, x) - level, lo, hi, float(v[k - 1]), float(v[k]))
+        return (yield from self._through(_root_steps(lo, hi, float(v[k - 1]), float(v[k])), fn,
+                                         lambda v: float(v[0]) - level))
 
-    def peak(self, fn) -> dict:
+    def peak_search(self, fn):
         """The peak of ``fn`` ≥ 0: its largest value and where it is reached — where it is largest, or on a
         plateau (the curve stays within PLATEAU of it from there to the end, over at least PLATEAU_SPAN of the path)
         where the curve first comes within PLATEAU of it. ``rising``: the largest value is the curve's end."""
-        t_max, v_max = self.extreme(fn)
+        t_max, v_max = yield from self.extreme_search(fn)
         out = {"t": t_max, "value": v_max, "plateau": False, "rising": False}
         band = v_max * (1.0 - PLATEAU)
-        t_in = self.crossing(fn, band) if v_max > 0.0 else None
+        t_in = (yield from self.crossing_search(fn, band)) if v_max > 0.0 else None
         if t_in is not None and self.end - t_in >= PLATEAU_SPAN * (self.end - self.start):
             later = np.asarray(fn(self.s), dtype=float)[self.ts > t_in]
-            if np.all(later >= band) and fn(self.at(self.end))[0] >= band:
+            if np.all(later >= band):  # the samples after t_in, the end included
                 return dict(out, t=t_in, plateau=True)
         out["rising"] = t_max >= self.end
         return out
 
-    def turn(self, fn, floor: float) -> float | None:
+    def turn_search(self, fn, floor: float):
         """The first minimum of ``fn`` after a fall that it rises from, or None: ``fn`` has fallen once it lies more
         than ``floor`` below the largest value before it (a rise before any fall is passed over), and turned once it
         lies more than ``floor`` above the smallest value since; the minimum is that smallest value."""
@@ -193,9 +253,36 @@ class Curve:
             elif v[i] - v[low] > floor:
                 if not self.located:
                     return float(self.ts[low])
-                x, w = _largest(lambda x: -self.values(fn, x), self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)])
+                x, w = yield from self._through(
+                    _largest_steps(self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)]), fn, lambda v: -v)
                 return x if w > _beyond_roundoff(-v[low]) else float(self.ts[low])
         return None
+
+    def _through(self, steps, fn, answer):
+        """A search over places (``steps``: yields places, is sent values; :func:`_root_steps`, :func:`_largest_steps`)
+        as a search of this curve: sent ``answer`` of fn's values at those places."""
+        try:
+            x = steps.send(None)
+            while True:
+                v = yield from _ask(fn, x)
+                x = steps.send(answer(v))
+        except StopIteration as done:
+            return done.value
+
+    def value(self, fn, t) -> float:
+        return self.run(self.value_search(fn, t))
+
+    def extreme(self, fn, sign: float = 1.0) -> tuple[float, float]:
+        return self.run(self.extreme_search(fn, sign))
+
+    def crossing(self, fn, level: float, after: float | None = None) -> float | None:
+        return self.run(self.crossing_search(fn, level, after))
+
+    def peak(self, fn) -> dict:
+        return self.run(self.peak_search(fn))
+
+    def turn(self, fn, floor: float) -> float | None:
+        return self.run(self.turn_search(fn, floor))
 
     @property
     def floor(self) -> float:
@@ -211,6 +298,77 @@ class Curve:
         eps = np.column_stack([self.rows[f"eps_{i}"] for i in ("11", "22", "33")]) if "eps_11" in self.rows else \
             np.column_stack([self.rows["eps_a"], self.rows["eps_r"], self.rows["eps_r"]])
         return self.ts[1:], np.diff(eps, axis=0)
+
+
+class _Rows(Mapping):
+    """The rows ``part`` (a slice) of the columns ``cols``, each column cut when read."""
+
+    def __init__(self, cols, part: slice):
+        self._cols, self._part = cols, part
+
+    def __getitem__(self, name):
+        return self._cols[name][self._part]
+
+    def __iter__(self):
+        return iter(self._cols)
+
+    def __len__(self) -> int:
+        return len(self._cols)
+
+
+def _ask(fn, t):
+    """One request of a search: fn's values at the places t (fn None: the columns there)."""
+    got = yield [(fn, np.atleast_1d(np.asarray(t, dtype=float)))]
+    return got[0]
+
+
+def together(*searches):
+    """Searches of one curve side by side, as one search: each round asks what every unfinished one asks (one
+    evaluation for all of them); it finds the list of what each found, in order. A search's places are evaluated
+    one by one in the solution, so what it finds is the same as alone."""
+    found = [None] * len(searches)
+    asks = {}
+
+    def advance(i, answers):
+        try:
+            asks[i] = searches[i].send(answers)
+        except StopIteration as done:
+            found[i] = done.value
+            asks.pop(i, None)
+
+    for i in range(len(searches)):
+        advance(i, None)
+    while asks:
+        order = list(asks)
+        answers = yield [pair for i in order for pair in asks[i]]
+        k = 0
+        for i in order:
+            n = len(asks[i])
+            advance(i, answers[k:k + n])
+            k += n
+    return found
+
+
+#: functions of the columns whose largest and smallest values a curve remembers (:func:`shared`, :func:`column`)
+_SHARED: set = set()
+_COLUMNS: dict = {}
+
+
+def shared(fn):
+    """Mark a function of the columns as shared: a curve's largest or smallest value of it is searched for once
+    (the summary line and the numbers both ask)."""
+    _SHARED.add(fn)
+    return fn
+
+
+def column(name: str):
+    """The shared function of the columns that reads the column ``name`` (the same object each time)."""
+    fn = _COLUMNS.get(name)
+    if fn is None:
+        from operator import itemgetter
+
+        fn = _COLUMNS[name] = shared(itemgetter(name))
+    return fn
 
 
 #: a crossing is located to this fraction of its bracket (two sample intervals at most: a step's half)
@@ -229,15 +387,25 @@ def _tolerance(a: float, b: float, rel: float = LOCATE_TOL) -> float:
 def _root(f, a: float, b: float, fa: float, fb: float) -> float:
     """The root of f between a (f(a) = fa < 0) and b (f(b) = fb ≥ 0), by the Illinois method (regula falsi that halves
     the weight of a side that sticks), to LOCATE_TOL of the bracket; where f ≥ 0 at the returned place."""
+    return _steps_with(_root_steps(a, b, fa, fb), f)
+
+
+def _root_steps(a: float, b: float, fa: float, fb: float):
+    """:func:`_root` as steps: yields each place, is sent f there."""
     tol = _tolerance(a, b)
-    side = 0
+    side, probed = 0, False
     for _ in range(200):
         if fb == 0.0 or b - a <= tol:
             break
         x = b - fb * (b - a) / (fb - fa)
-        if not a < x < b:
+        near = not a + 0.5 * tol < x < b - 0.5 * tol
+        if near and not probed:  # half the tolerance inside the end it fell on: a step that landed on the root (a
+            # linear f, |ε_a| of a strain-controlled path) is confirmed at once, not followed by 41 bisections
+            x = a + 0.5 * tol if x - a < b - x else b - 0.5 * tol
+        elif near:  # twice in a row: the interpolation is stuck at an end
             x = 0.5 * (a + b)
-        fx = f(x)
+        probed = near
+        fx = yield x
         if fx >= 0.0:
             b, fb = x, fx
             if side == 1:
@@ -251,6 +419,16 @@ def _root(f, a: float, b: float, fa: float, fb: float) -> float:
     return float(b)
 
 
+def _steps_with(steps, f):
+    """What a search over places (``steps``) finds with ``f`` giving the values at its places."""
+    try:
+        x = steps.send(None)
+        while True:
+            x = steps.send(f(x))
+    except StopIteration as done:
+        return done.value
+
+
 def _beyond_roundoff(v: float) -> float:
     """A value that a refined extremum must pass to replace the sample ``v``: a few ulps above it. The solution's
     value next to a sample differs from it by round-off where the curve is flat or the sample is the curve's end (a
@@ -258,9 +436,11 @@ def _beyond_roundoff(v: float) -> float:
     return v + 4.0 * np.finfo(float).eps * abs(v)
 
 
-#: places across a bracket evaluated at once (one evaluation of the solution for all of them) by :func:`_largest`:
-#: an evaluation costs ~0.15 ms and 1.4 µs a place (vw), so 64 places, 32.5x narrower a round, take fewest
+#: places across a bracket evaluated at once (one evaluation of the solution for all of them) by :func:`_largest`,
+#: 32.5x narrower a round: the fewest evaluations when one cost ~0.15 ms and 1.4 µs a place (before the searches
+#: ran side by side and the solution was evaluated compiled); kept, as the numbers depend on the places
 LOCATE_POINTS = 64
+_GRID = np.arange(1.0, LOCATE_POINTS + 1.0)
 
 
 def _largest(f, a: float, b: float) -> tuple[float, float]:
@@ -268,15 +448,20 @@ def _largest(f, a: float, b: float) -> tuple[float, float]:
     search: LOCATE_POINTS places inside the bracket at once, the bracket narrowed to the two intervals around the
     best one, to EXTREME_TOL of the first (6 evaluations of f; golden section needs 45 of one place each). The ends
     are not evaluated: the caller has them."""
+    return _steps_with(_largest_steps(a, b), lambda x: np.asarray(f(x), dtype=float))
+
+
+def _largest_steps(a: float, b: float):
+    """:func:`_largest` as steps: yields each round's places, is sent the values there (float arrays)."""
     tol = _tolerance(a, b, EXTREME_TOL)
     x_best, v_best = a, -math.inf
     for _ in range(100):
-        x = np.linspace(a, b, LOCATE_POINTS + 2)[1:-1]
-        v = np.asarray(f(x), dtype=float)
+        h = (b - a) / (LOCATE_POINTS + 1)
+        x = _GRID * h + a  # np.linspace(a, b, LOCATE_POINTS + 2)[1:-1], as numpy makes it, without its checks
+        v = yield x
         j = int(np.argmax(v))
         if v[j] >= v_best:
             x_best, v_best = float(x[j]), float(v[j])
-        h = (b - a) / (LOCATE_POINTS + 1)
         a, b = max(a, x_best - h), min(b, x_best + h)
         if b - a <= tol:
             break
@@ -296,20 +481,31 @@ def headline(test: str, g) -> dict:
                 "dq_min": float(g["dq"].min()), "dq_max": float(g["dq"].max())}
     c = Curve.of(g)
     rows = c.rows
-    t_max, q_max = c.extreme(lambda s: s["q"])
-    row = {"rows": len(rows["q"]), "eps_a_end": float(rows["eps_a"][-1]), "q_max": q_max,
-           "eps_a_at_q_max": c.value(lambda s: s["eps_a"], t_max), "q_min": c.extreme(lambda s: s["q"], -1.0)[1],
-           "q_end": float(rows["q"][-1]), "p_end": float(rows["p"][-1]), "eps_v_end": float(rows["eps_v"][-1]),
-           "e_end": float(rows["e"][-1]), "eta_max": c.extreme(lambda s: s["eta"])[1]}
+    q = column("q")
+
+    def largest_q():
+        t, v = yield from c.extreme_search(q)
+        return v, (yield from c.value_search(column("eps_a"), t))
+
+    own = [largest_q(), c.extreme_search(q, -1.0), c.extreme_search(column("eta"))]
+    if "u_pore" in rows:
+        own.append(c.extreme_search(column("u_pore")))
+    given = g if hasattr(g, "columns_at") else c
+    nums = [numbers_search(test, given)] if test in NUMBERS else []
+    found = c.run(together(*own, *nums))
+    (q_max, eps_a_at), q_min, eta_max = found[:3]
+    row = {"rows": len(rows["q"]), "eps_a_end": float(rows["eps_a"][-1]), "q_max": q_max, "eps_a_at_q_max": eps_a_at,
+           "q_min": q_min[1], "q_end": float(rows["q"][-1]), "p_end": float(rows["p"][-1]),
+           "eps_v_end": float(rows["eps_v"][-1]), "e_end": float(rows["e"][-1]), "eta_max": eta_max[1]}
     if "u_pore" in rows:
         row["u_pore_end"] = float(rows["u_pore"][-1])
-        row["u_pore_max"] = c.extreme(lambda s: s["u_pore"])[1]
+        row["u_pore_max"] = found[3][1]
     if "K0" in rows:
         row["K0_end"] = float(rows["K0"][-1])
     if "cycle" in rows:
         row["cycles_done"] = int(rows["cycle"][-1])
-    if test in NUMBERS:
-        row.update((numbers(test, g) if hasattr(g, "columns_at") else NUMBERS[test](c))[0])
+    if nums:
+        row.update(found[-1][0])
     return row
 
 
@@ -325,6 +521,7 @@ def stress_ratio(g) -> np.ndarray:
     return np.where(p > 0, q / np.where(p > 0, p, 1.0), 0.0)
 
 
+@shared
 def _abs_ratio(s):
     return np.abs(stress_ratio(s))
 
@@ -343,69 +540,87 @@ def phase_transformation(g) -> int | None:
 
 def _secant(c: Curve, strain: str, stress: str, at: float):
     """|stress − stress0|/at where |strain| first reaches ``at``, or None where the curve does not resolve it (rows:
-    none in (0, at])."""
+    none in (0, at]); a search of ``c``."""
     x = np.abs(c.rows[strain])
     if not (x.max() >= at and (c.located or np.any((x > 0) & (x <= at)))):
         return None
-    t = c.crossing(lambda s: np.abs(s[strain]), at)
-    return abs(c.value(lambda s: s[stress], t) - float(c.rows[stress][0])) / at
+    t = yield from c.crossing_search(lambda s: np.abs(s[strain]), at)
+    return abs((yield from c.value_search(column(stress), t)) - float(c.rows[stress][0])) / at
 
 
 def triaxial_numbers(g) -> tuple[dict, dict]:
     """The numbers of one model's triaxial curve (module docstring); ``g``: its result or its rows."""
     c = Curve.of(g)
+    return c.run(triaxial_search(c))
+
+
+def triaxial_search(c: Curve):
+    """:func:`triaxial_numbers` of the curve ``c`` as a search (every number's search side by side)."""
     rows = c.rows
-    pk = c.peak(_abs_ratio)
-    at = c.at(pk["t"])
-    eta_peak = math.copysign(pk["value"], float(stress_ratio(at)[0]) or 1.0)
-    out = {"phi_peak_deg": phi_from_eta(eta_peak), "eta_peak": eta_peak, "eps_a_peak": float(at["eps_a"][0]),
-           "q_peak": float(at["q"][0]), "phi_end_deg": phi_from_eta(float(stress_ratio(rows)[-1])),
-           "eta_end": float(stress_ratio(rows)[-1]), "peak_plateau": bool(pk["plateau"]),
-           "peak_rising": bool(pk["rising"])}
-    out["q_max"], out["q_min"] = c.extreme(lambda s: s["q"])[1], c.extreme(lambda s: s["q"], -1.0)[1]
-    missing = {}
-    q0 = float(rows["q"][0])
+    q, p, q0 = column("q"), column("p"), float(rows["q"][0])
+    undrained = "u_pore" in rows
+
+    def peak():
+        pk = yield from c.peak_search(_abs_ratio)
+        return pk, (yield from c.at_search(pk["t"]))
 
     def dq(s):
         return np.abs(s["q"] - q0)
 
-    _, dq_max = c.extreme(dq)
-    if dq_max > 0:
-        t50 = c.crossing(dq, 0.5 * dq_max)
-        x = abs(c.value(lambda s: s["eps_a"], t50))
-        if x > 0:
-            out["E50"] = 0.5 * dq_max / x
-    if "E50" not in out:
+    def e50():
+        _, dq_max = yield from c.extreme_search(dq)
+        if dq_max > 0:
+            t50 = yield from c.crossing_search(dq, 0.5 * dq_max)
+            x = abs((yield from c.value_search(column("eps_a"), t50)))
+            if x > 0:
+                return 0.5 * dq_max / x
+        return None
+
+    def phase_transformation():
+        t = yield from c.turn_search(p, c.floor * max(abs(float(rows["p"][0])), 1e-300))
+        return None if t is None else (yield from c.at_search(t))
+
+    searches = [peak(), c.extreme_search(q), c.extreme_search(q, -1.0), e50(), _secant(c, "eps_a", "q", SMALL_STRAIN)]
+    if undrained:
+        searches += [c.extreme_search(p, -1.0), c.extreme_search(column("u_pore")), phase_transformation()]
+    else:
+        _, rates = c.strain_rates()
+        da = np.abs(rates[:, 0])
+        ok = da > 0
+        if ok.any() and c.located:  # the largest dilatancy located between the samples too
+            def dilatancy(s, _c=c):
+                d = _c.result.solution(s["time"], derivative=True)
+                return -d[:, :3].sum(axis=1) / np.maximum(np.abs(d[:, 0]), 1e-300)
+
+            searches.append(c.extreme_search(dilatancy))
+    (pk, at), q_max, q_min, e_50, e_small, *more = yield from together(*searches)
+    eta_peak = math.copysign(pk["value"], float(stress_ratio(at)[0]) or 1.0)
+    out = {"phi_peak_deg": phi_from_eta(eta_peak), "eta_peak": eta_peak, "eps_a_peak": float(at["eps_a"][0]),
+           "q_peak": float(at["q"][0]), "phi_end_deg": phi_from_eta(float(stress_ratio(rows)[-1])),
+           "eta_end": float(stress_ratio(rows)[-1]), "peak_plateau": bool(pk["plateau"]),
+           "peak_rising": bool(pk["rising"]), "q_max": q_max[1], "q_min": q_min[1]}
+    missing = {}
+    if e_50 is not None:
+        out["E50"] = e_50
+    else:
         missing["E50"] = "q did not change"
-    e_small = _secant(c, "eps_a", "q", SMALL_STRAIN)
     if e_small is None:
         missing["E_sec_1e-5"] = "no output row at |ε_a| ≤ 1e-5 (read off rows: the run kept no solution)"
     else:
         out["E_sec_1e-5"] = e_small
-    if "u_pore" in rows:
-        out.update(p_min=c.extreme(lambda s: s["p"], -1.0)[1], u_pore_max=c.extreme(lambda s: s["u_pore"])[1])
-        t = c.turn(lambda s: s["p"], c.floor * max(abs(float(rows["p"][0])), 1e-300))
-        if t is None:
+    if undrained:
+        (_, p_min), (_, u_max), pt = more
+        out.update(p_min=p_min, u_pore_max=u_max)
+        if pt is None:
             for name in ("q_pt", "p_pt", "eps_a_pt"):
                 missing[name] = "no phase transformation: p′ did not fall and then rise"
         else:
-            pt = c.at(t)
             out.update(q_pt=float(pt["q"][0]), p_pt=float(pt["p"][0]), eps_a_pt=float(pt["eps_a"][0]))
     else:
         out.update(eps_v_peak=float(at["eps_v"][0]), eps_v_end=float(rows["eps_v"][-1]))
-        _, rates = c.strain_rates()
-        da = np.abs(rates[:, 0])
-        ok = da > 0
         if ok.any():
             dil = -rates[ok, :3].sum(axis=1) / da[ok]
-            if c.located:  # the largest dilatancy located between the samples too
-                def dilatancy(s, _c=c):
-                    d = _c.result.solution(s["time"], derivative=True)
-                    return -d[:, :3].sum(axis=1) / np.maximum(np.abs(d[:, 0]), 1e-300)
-
-                out.update(dilatancy_max=c.extreme(dilatancy)[1], dilatancy_end=float(dil[-1]))
-            else:
-                out.update(dilatancy_max=float(dil.max()), dilatancy_end=float(dil[-1]))
+            out.update(dilatancy_max=more[0][1] if c.located else float(dil.max()), dilatancy_end=float(dil[-1]))
     return out, missing
 
 
@@ -413,6 +628,11 @@ def triaxial_numbers(g) -> tuple[dict, dict]:
 def oedometer_numbers(g) -> tuple[dict, dict]:
     """The numbers of one model's oedometer curve (module docstring); ``g``: its result or its rows."""
     c = Curve.of(g)
+    return c.run(oedometer_search(c))
+
+
+def oedometer_search(c: Curve):
+    """:func:`oedometer_numbers` of the curve ``c`` as a search."""
     rows = c.rows
     seg, sa, e, k0 = rows["segment"], rows["sig_a"], rows["e"], rows["K0"]
     load = seg <= 0
@@ -421,8 +641,8 @@ def oedometer_numbers(g) -> tuple[dict, dict]:
     s0, s1 = float(sa[0]), float(sa[load][-1])
     if s1 > s0 > 0.0:  # the secant over the upper half of the loading in log σ_a
         mid = math.sqrt(s0 * s1)
-        t_mid = c.crossing(lambda s: s["sig_a"], mid)
-        out["Cc"] = -(float(e[load][-1]) - c.value(lambda s: s["e"], t_mid)) / math.log10(s1 / mid)
+        t_mid = yield from c.crossing_search(column("sig_a"), mid)
+        out["Cc"] = -(float(e[load][-1]) - (yield from c.value_search(column("e"), t_mid))) / math.log10(s1 / mid)
     else:
         missing["Cc"] = "σ_a did not rise on loading"
     unload = np.flatnonzero(seg == 1)
@@ -511,6 +731,16 @@ def phi_mobilised(g) -> np.ndarray:
     return np.degrees(np.arctan2(np.asarray(g["tau"], float), np.asarray(g["sig_v"], float)))
 
 
+@shared
+def _abs_phi_mobilised(s):
+    return np.abs(phi_mobilised(s))
+
+
+@shared
+def _abs_tau(s):
+    return np.abs(s["tau"])
+
+
 def dss_headline(g) -> dict:
     """Monotonic: the largest |τ| and γ there, the peak mobilised friction angle, end values; cyclic: also the cycles
     to liquefaction (N_liq 0 = not reached in the cycles run; see :func:`liquefaction`). ``g``: the run's result
@@ -519,14 +749,21 @@ def dss_headline(g) -> dict:
 
     c = Curve.of(g)
     rows = c.rows
-    t_tau, tau_max = c.extreme(lambda s: np.abs(s["tau"]))
-    row = {"rows": len(rows["tau"]), "sig_v0": _start_vertical(rows), "tau_max": tau_max,
-           "gamma_at_tau_max": c.value(lambda s: s["gamma"], t_tau),
-           "phi_mob_max_deg": c.extreme(lambda s: np.abs(phi_mobilised(s)))[1], "tau_end": float(rows["tau"][-1]),
+
+    def tau_max():
+        t, v = yield from c.extreme_search(_abs_tau)
+        return v, (yield from c.value_search(column("gamma"), t))
+
+    searches = [tau_max(), c.extreme_search(_abs_phi_mobilised)]
+    if "u_pore" in rows:
+        searches.append(c.extreme_search(column("u_pore")))
+    (tau, gamma_at), (_, phi_max), *more = c.run(together(*searches))
+    row = {"rows": len(rows["tau"]), "sig_v0": _start_vertical(rows), "tau_max": tau, "gamma_at_tau_max": gamma_at,
+           "phi_mob_max_deg": phi_max, "tau_end": float(rows["tau"][-1]),
            "gamma_end": float(rows["gamma"][-1]), "sig_v_end": float(rows["sig_v"][-1]),
            "sig_h_end": float(rows["sig_h"][-1]), "eps_v_end": float(rows["eps_v"][-1]), "e_end": float(rows["e"][-1])}
     if "u_pore" in rows:
-        row["u_pore_max"] = c.extreme(lambda s: s["u_pore"])[1]
+        row["u_pore_max"] = more[0][1]
         row["r_u_max"] = row["u_pore_max"] / row["sig_v0"]
     if "cycle" in rows:
         liq = liquefaction(pd.DataFrame(rows).assign(model="")).iloc[0]
@@ -617,10 +854,25 @@ def liquefaction(df, cycles=None):
 def dss_numbers(g) -> tuple[dict, dict]:
     """The numbers of one model's DSS curve (module docstring); ``g``: its result or its rows."""
     c = Curve.of(g)
+    return c.run(dss_search(c))
+
+
+def dss_search(c: Curve):
+    """:func:`dss_numbers` of the curve ``c`` as a search."""
     rows = c.rows
-    pk = c.peak(lambda s: np.abs(phi_mobilised(s)))
-    out = {"tau_max": c.extreme(lambda s: np.abs(s["tau"]))[1], "phi_mob_max_deg": pk["value"],
-           "gamma_at_phi_max": c.value(lambda s: s["gamma"], pk["t"]), "tau_end": float(rows["tau"][-1])}
+
+    def peak():
+        pk = yield from c.peak_search(_abs_phi_mobilised)
+        return pk, (yield from c.value_search(column("gamma"), pk["t"]))
+
+    searches = [peak(), c.extreme_search(_abs_tau)]
+    if "cycle" not in rows:
+        searches.append(_secant(c, "gamma", "tau", SMALL_STRAIN))
+    if "u_pore" in rows:
+        searches += [c.extreme_search(column("u_pore")), c.extreme_search(column("sig_v"), -1.0)]
+    (pk, gamma_at), (_, tau_max), *more = yield from together(*searches)
+    out = {"tau_max": tau_max, "phi_mob_max_deg": pk["value"], "gamma_at_phi_max": gamma_at,
+           "tau_end": float(rows["tau"][-1])}
     missing = {}
     if "cycle" in rows:
         g = _frame(rows).reset_index(drop=True)
@@ -640,15 +892,15 @@ def dss_numbers(g) -> tuple[dict, dict]:
         else:
             missing["N_liq"] = f"not reached in the {int(liq['cycles_done'])} cycles run"
     else:
-        g_small = _secant(c, "gamma", "tau", SMALL_STRAIN)
+        g_small = more.pop(0)
         if g_small is None:
             missing["G_sec_1e-5"] = "no output row at |γ| ≤ 1e-5 (read off rows: the run kept no solution)"
         else:
             out["G_sec_1e-5"] = g_small
     if "u_pore" in rows:
-        out["u_pore_max"] = c.extreme(lambda s: s["u_pore"])[1]
+        (_, out["u_pore_max"]), (_, sig_v_min) = more
         out["r_u_max"] = out["u_pore_max"] / _start_vertical(rows)
-        out["sig_v_min"] = c.extreme(lambda s: s["sig_v"], -1.0)[1]
+        out["sig_v_min"] = sig_v_min
     else:
         out["eps_v_end"] = float(rows["eps_v"][-1])
     return out, missing
@@ -660,9 +912,23 @@ NUMBERS = {"triaxial": triaxial_numbers, "oedometer": oedometer_numbers, "cyclic
 def numbers(test: str, result) -> tuple[dict, dict]:
     """NUMBERS[test] of one run's result — located on its solution where the run kept one — computed once per
     result: the summary line, the comparison table, the sweep summary and the metadata read these."""
-    cache = result.__dict__.setdefault("_numbers", {})
+    return Curve.of(result).run(numbers_search(test, result))
+
+
+#: the numbers of the tests that locate them, as searches of a curve
+SEARCHES = {"triaxial": triaxial_search, "oedometer": oedometer_search, "dss": dss_search}
+
+
+def numbers_search(test: str, g):
+    """:func:`numbers` as a search (``g`` a run's result: computed once) or NUMBERS[test] of a curve ``g``."""
+    def find(c):
+        return (yield from SEARCHES[test](c)) if test in SEARCHES else NUMBERS[test](c)
+
+    if not hasattr(g, "columns_at"):
+        return (yield from find(g))
+    cache = g.__dict__.setdefault("_numbers", {})
     if test not in cache:
-        cache[test] = NUMBERS[test](result)
+        cache[test] = yield from find(Curve.of(g))
     return cache[test]
 
 
