@@ -281,10 +281,12 @@ def _stand_in(fn):
     return twin
 
 
-def kernel(fn=None, *, inline: bool = False, counted: bool = True):
+def kernel(fn=None, *, inline: bool = False, counted: bool = True, interpreted=None):
     """Mark ``fn`` as a kernel: compiled with numba (cached on disk) where this process runs compiled kernels, plain
     Python where it runs interpreted ones (until :func:`activate`). ``inline``: numba copies the function into each
-    kernel that calls it (``@kernel(inline=True)``).
+    kernel that calls it (``@kernel(inline=True)``). ``interpreted``: the Python form, where ``fn`` alone would not
+    give numba's numbers on numpy's scalars (an interpreted kernel's array elements): the one case is a complex
+    quotient, :func:`gshlab.engine.linalg.quotient`.
 
     ``counted=False``: no reference counting of the arrays it handles (numba's ``_nrt=False``; the kernels it calls
     are compiled the same way, so mark them too), for a kernel that allocates no array (its scratch comes from
@@ -293,12 +295,12 @@ def kernel(fn=None, *, inline: bool = False, counted: bool = True):
     each counted one costs two atomic operations per level: about 200 per evaluation (counted with gdb), most of its
     time: uncounted, a GSH right-hand side takes 0.67 µs instead of 1.81, a vw one 0.65 instead of 1.56."""
     if fn is None:
-        return lambda f: kernel(f, inline=inline, counted=counted)
+        return lambda f: kernel(f, inline=inline, counted=counted, interpreted=interpreted)
     if _ACTIVE:
         return _compiled(fn, inline, counted)
     if MODE == "python":
-        return fn
-    twin = _stand_in(fn)
+        return fn if interpreted is None else interpreted
+    twin = _stand_in(fn if interpreted is None else interpreted)
     _PENDING.append((twin, lambda: _compiled(fn, inline, counted)))
     return twin
 

@@ -1,8 +1,9 @@
 """The compiled and the interpreted kernels compute the same numbers, and the rule that chooses between them.
 
 GSHLAB_JIT=0 (a subprocess: the switch is read at import) against GSHLAB_JIT=1: the same runs — a vw drained
-triaxial, an intergranular-strain cycle (piecewise rate form), the stiff scene with the implicit integrator, the
-audit's estimates — agree bit for bit (what lets a process switch between them mid-run, and a sweep's points equal
+triaxial, an intergranular-strain cycle (piecewise rate form), the stiff scene with the implicit integrators (sdirk4;
+radau5, whose complex Newton system divides complex numbers: gshlab.engine.linalg.quotient), the audit's estimates
+— agree bit for bit (what lets a process switch between them mid-run, and a sweep's points equal
 single runs whichever kernels each used). (What the engine's fast paths rely on — the rate form, the state rates,
 declared pieces — is checked for every model by tests/test_model_contract.py.)
 
@@ -43,6 +44,7 @@ RUNS = textwrap.dedent("""
     bm = scene.models[0]
     model = bm.build()
     out["sdirk4"] = simulate(model, scene.path(), scene.start(bm, model), integrator="sdirk4", tol=1e-4).y
+    out["radau5"] = simulate(model, scene.path(), scene.start(bm, model), integrator="radau5", tol=1e-6).y
     np.savez(sys.argv[1], **out)
 """)
 
@@ -61,9 +63,29 @@ def _run(tmp_path, jit_on: bool) -> dict:
 def test_pure_python_path_equals_compiled_path_bit_for_bit(tmp_path):
     compiled = _run(tmp_path, True)
     python = _run(tmp_path, False)
-    assert set(compiled) == set(python) == {"vw", "vw_audit", "igs", "sdirk4"}
+    assert set(compiled) == set(python) == {"vw", "vw_audit", "igs", "sdirk4", "radau5"}
     for k in compiled:
         assert np.array_equal(compiled[k], python[k]), (k, np.abs(compiled[k] - python[k]).max())
+
+
+@NEEDS_NUMBA
+def test_a_complex_quotient_has_the_same_bits_compiled_and_interpreted():
+    """numpy's complex128 scalars (an interpreted kernel's array elements) divide by Smith's algorithm, numba as
+    CPython does: linalg.quotient's interpreted form divides them as Python complex numbers, so both agree."""
+    from gshlab.engine import linalg
+
+    jit.activate()
+    rng = np.random.default_rng(5)
+    a = rng.standard_normal((2000, 2)) * 10.0 ** rng.uniform(-5, 5, (2000, 2))
+    b = rng.standard_normal((2000, 2)) * 10.0 ** rng.uniform(-5, 5, (2000, 2))
+    differ = 0
+    for (ar, ai), (br, bi) in zip(a, b):
+        x, y = np.complex128(complex(ar, ai)), np.complex128(complex(br, bi))
+        compiled = linalg.quotient(x, y)
+        assert linalg._quotient_interpreted(x, y) == compiled
+        assert linalg._quotient_interpreted(np.float64(ar), y) == linalg.quotient(ar, y)
+        differ += (x / y) != compiled
+    assert differ > 100  # what the interpreted form is for: numpy's own quotient is not numba's
 
 
 # ------------------------------------------------------------------------------------------------ the choice

@@ -7,10 +7,28 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..jit import kernel
 
 #: a pivot below this fraction of the largest matrix entry counts as singular
 SINGULAR_PIVOT = 1e-13
+
+
+def _quotient_interpreted(a, b):
+    """:func:`quotient` on numpy's scalars: complex ones as Python's complex numbers, which divide as numba's do
+    (CPython's algorithm, _Py_c_quot); numpy's complex128 divide by Smith's, whose quotient differs in the last bit
+    in about 4 cases of 10 — enough to make radau5's complex Newton system, interpreted, leave the compiled path."""
+    if isinstance(a, (complex, np.complexfloating)) or isinstance(b, (complex, np.complexfloating)):
+        return complex(a) / complex(b)
+    return a / b
+
+
+@kernel(inline=True, interpreted=_quotient_interpreted)
+def quotient(a, b):
+    """a / b, real or complex: the same bits compiled and interpreted (every complex division of the kernels goes
+    through it)."""
+    return a / b
 
 
 @kernel(inline=True)
@@ -48,7 +66,7 @@ def lu_factor6(A, LU, piv):
             pmin = big
         if big == 0.0:
             return 0.0
-        inv = 1.0 / LU[k, k]
+        inv = quotient(1.0, LU[k, k])
         for i in range(k + 1, n):
             f = LU[i, k] * inv
             LU[i, k] = f
@@ -79,5 +97,5 @@ def lu_solve6(LU, piv, b, x):
         s = x[i]
         for j in range(i + 1, n):
             s -= LU[i, j] * x[j]
-        x[i] = s / LU[i, i]
+        x[i] = quotient(s, LU[i, i])
 

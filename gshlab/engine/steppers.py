@@ -29,7 +29,7 @@ from collections import namedtuple
 import numpy as np
 
 from ..jit import kernel
-from .linalg import SINGULAR_PIVOT, lu_factor6, lu_solve6
+from .linalg import SINGULAR_PIVOT, lu_factor6, lu_solve6, quotient
 from .rhs import error_norm, rhs
 from .status import STATUS_NO_CONVERGENCE, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR
 
@@ -307,7 +307,7 @@ def _factor_collocation(Jm, h, co, sw, imp):
     strain (of size h); False when one is singular."""
     n = sw.M.shape[0]
     hg = h / co[CO_GAMMA]
-    w = h / complex(co[CO_ALPHA], co[CO_BETA])
+    w = quotient(h, complex(co[CO_ALPHA], co[CO_BETA]))
     M, Mc = sw.M, sw.Mc
     for i in range(n):
         for j in range(n):
@@ -395,7 +395,7 @@ def radau_step(cp, tab, y, fy, h, D, sw, work, norm):
     gam = co[CO_GAMMA] / h
     alp = co[CO_ALPHA] / h
     bet = co[CO_BETA] / h
-    w = h / complex(co[CO_ALPHA], co[CO_BETA])
+    w = quotient(h, complex(co[CO_ALPHA], co[CO_BETA]))
     hg = h / co[CO_GAMMA]
     target = imp[IMP_TARGET]
     adaptive = target > 0.0
