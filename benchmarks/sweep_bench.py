@@ -9,7 +9,9 @@ samples of ``hs`` (1000 … 10000 MPa). Each mode runs the identical points; the
 the same numbers bit for bit (a hash of the long table) and prints time and runs per second. The kernels are
 compiled (or loaded from the cache) before the clock starts, so the times are those of a warm installation.
 The lab's post-run audit of left-out effects is off (``--no-audit`` of ``gshlab sweep``: the curves are the same);
-``--audit`` measures with it.
+``--audit`` measures with it. The summary's headline numbers (located on each run's solution) are made, as
+``gshlab.sweep`` makes them by default; ``--no-numbers`` leaves them out, as ``gshlab sweep`` does without
+``--summary`` or ``--plot`` (a tree whose sweep has no such option makes them anyway, and the output says so).
 
 Against another checkout (the throughput of this one as a ratio, measured in the same minutes):
 
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import inspect
 import json
 import os
 import platform
@@ -53,6 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="serial,local,dask", help="comma-separated: serial, local, dask")
     ap.add_argument("--batch", type=int, default=None, help="points per task (default: automatic)")
     ap.add_argument("--audit", action="store_true", help="keep the lab's post-run audit of left-out effects")
+    ap.add_argument("--no-numbers", action="store_true",
+                    help="leave the summary's headline numbers out (gshlab sweep without --summary or --plot)")
     ap.add_argument("--against", default=None, metavar="DIR", help="another checkout: A/B throughput ratio")
     ap.add_argument("--repeat", type=int, default=5, help="with --against: runs of each tree (medians)")
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # one result line per mode (for --against)
@@ -70,12 +75,18 @@ def main(argv=None) -> int:
     grid = {"p0": [float(f"{x:.6g}") for x in np.linspace(20.0, 400.0, n_p0)]}
     random = {"hs": (1000.0, 10000.0, "log")}
     opts = dict(model="vw", samples=100, seed=1, audit=args.audit)
+    # the headline numbers: a tree whose sweep has no `numbers` option always makes them
+    has_numbers = "numbers" in inspect.signature(gshlab.sweep).parameters
+    if has_numbers:
+        opts["numbers"] = not args.no_numbers
+    numbers = opts.get("numbers", True)
     gshlab.triaxial(model="vw")  # compile / load the kernels before timing
     env = worker_environment()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
           f"{env['python']}, numba {env['numba']} ({env['backend']}), gshlab {env['gshlab']}")
     print(f"sweep: {n_p0 * 100} drained triaxial tests of vw (100 output rows each), jobs = {jobs}, "
-          f"audit {'on' if args.audit else 'off'}")
+          f"audit {'on' if args.audit else 'off'}, headline numbers {'on' if numbers else 'off'}"
+          f"{'' if has_numbers else ' (this tree always makes them)'}")
     print(f"{'mode':>8} {'where':>22} {'batch':>6} {'seconds':>9} {'runs/s':>9} {'task s':>9}  table hash")
     hashes = {}
     for mode in [m.strip() for m in args.modes.split(",") if m.strip()]:
@@ -104,7 +115,7 @@ def main(argv=None) -> int:
               f"{hashes[mode]}{f'  ({bad} runs failed)' if bad else ''}")
         if args.json:
             print("RESULT " + json.dumps({"mode": mode, "runs": m["runs"], "seconds": wall, "cpu": cpu,
-                                          "hash": hashes[mode]}))
+                                          "hash": hashes[mode], "numbers": numbers}))
         del res
     same = len(set(hashes.values())) <= 1
     print("identical tables in every mode: " + ("yes" if same else "NO"))
@@ -119,11 +130,12 @@ def against(args) -> int:
     here = Path(__file__).resolve().parents[1]
     trees = {"this": here, "against": Path(args.against).resolve()}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--points", str(args.points), "--modes", args.modes,
-           "--json"] + (["--audit"] if args.audit else []) + (["--jobs", str(args.jobs)] if args.jobs else []) + \
+           "--json"] + (["--audit"] if args.audit else []) + (["--no-numbers"] if args.no_numbers else []) + (["--jobs", str(args.jobs)] if args.jobs else []) + \
           (["--batch", str(args.batch)] if args.batch else [])
     rates: dict = {}
     cpu_rates: dict = {}  # runs per CPU second of this process (serial mode: less sensitive to a loaded machine)
     hashes: dict = {}
+    numbers: dict = {}  # the tree -> whether its sweep made the headline numbers
     for k in range(args.repeat):
         for name, tree in trees.items():
             env = dict(os.environ, PYTHONPATH=str(tree))
@@ -134,10 +146,12 @@ def against(args) -> int:
                     rates.setdefault((name, r["mode"]), []).append(r["runs"] / r["seconds"])
                     cpu_rates.setdefault((name, r["mode"]), []).append(r["runs"] / r["cpu"])
                     hashes.setdefault((name, r["mode"]), set()).add(r["hash"])
+                    numbers[name] = r.get("numbers", True)
             print(f"run {k + 1}/{args.repeat} {name:>8}: " + ", ".join(
                 f"{m} {v[-1]:.0f} runs/s" for (n, m), v in rates.items() if n == name), flush=True)
-    print(f"{args.points} points, audit {'on' if args.audit else 'off'}; medians of {args.repeat} alternating runs "
-          f"(this: {trees['this']}, against: {trees['against']})")
+    print(f"{args.points} points, audit {'on' if args.audit else 'off'}; headline numbers: this "
+          f"{'on' if numbers['this'] else 'off'}, against {'on' if numbers['against'] else 'off'}; medians of "
+          f"{args.repeat} alternating runs (this: {trees['this']}, against: {trees['against']})")
     same = True
     for mode in dict.fromkeys(m for _, m in rates):
         a, b = statistics.median(rates["this", mode]), statistics.median(rates["against", mode])

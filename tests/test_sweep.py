@@ -1,6 +1,7 @@
 """Sweeps: a point equals the single run bit for bit (in process, local processes, Dask), failed points are recorded,
 bad grid/random specifications are one-line errors, the table layout; response envelopes against closed forms."""
 import io
+import json
 import math
 
 import numpy as np
@@ -311,6 +312,30 @@ def test_audit_warnings_are_those_of_the_single_run_and_no_audit_keeps_the_curve
     quick = sweep("triaxial", grid={"p0": [100.0]}, audit=False, **opts)
     assert quick.summary["warnings"].iloc[0] == "" and quick.metadata["audit"] is False
     assert numeric_equal(quick.frame, single)
+
+
+def test_without_numbers_the_tables_are_the_same_and_the_summary_says_status_and_cost():
+    opts = dict(model="vw,gsh", grid={"p0": [50.0, 200.0]}, points=30)
+    full, bare = sweep("triaxial", **opts), sweep("triaxial", numbers=False, **opts)
+    assert full.metadata["numbers"] is True and bare.metadata["numbers"] is False
+    assert numeric_equal(full.frame, bare.frame) and (full.frame["model"] == bare.frame["model"]).all()
+    kept = ["p0", "point", "model", "status", "reason", "steps", "rhs_evals", "error_estimate", "warnings"]
+    assert set(bare.summary.columns) == set(kept) | {"seconds"}  # (seconds: each run's own time, not compared)
+    assert (full.summary[kept].astype(str).to_numpy() == bare.summary[kept].astype(str).to_numpy()).all()
+    assert {"q_max", "phi_peak_deg", "E50"} <= set(full.summary.columns)
+    assert not {"q_max", "phi_peak_deg", "E50"} & set(bare.summary.columns)
+
+
+def test_the_command_line_locates_numbers_where_an_output_shows_them(cli, tmp_path):
+    base = ("sweep", "triaxial", "--model", "vw", "--grid", "p0=50,100", "--points", "20", "-q", "--jobs", "1")
+    for extra, numbers in (((), False), (("--summary", tmp_path / "s.csv"), True),
+                           (("--summary", tmp_path / "n.csv", "--no-numbers"), False),
+                           (("--numbers",), True)):
+        code, _, err = cli(*base, "--json", tmp_path / "m.json", *extra)
+        assert code == 0, err
+        assert json.loads((tmp_path / "m.json").read_text())["numbers"] is numbers, extra
+    assert "q_max" in pd.read_csv(tmp_path / "s.csv").columns
+    assert "q_max" not in pd.read_csv(tmp_path / "n.csv").columns
 
 
 def test_expand_orders_points_first_key_slowest():

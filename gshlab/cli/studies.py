@@ -19,8 +19,11 @@ def _sweep_params(test) -> list:
 
     o = click.Option
     own = {p.name: p for p in click_params(OWN_OPTIONS[k] for k in ("samples", "seed", "jobs", "scheduler", "batch",
-                                                                    "audit"))}
+                                                                    "audit", "numbers"))}
     own["jobs"].opts.append("-j")
+    own["numbers"].help = ("the headline numbers of every point and model in the summary, located on each run's "
+                           "solution as a single run's: most of a point's time; default: where --summary or --plot "
+                           "writes them")
     params = [
         o(["--grid"], multiple=True, metavar="KEY=V1,V2,...",
           help="sweep KEY (a test option or a model parameter, MODEL.KEY allowed) over the values; repeatable "
@@ -45,7 +48,7 @@ def _sweep_params(test) -> list:
 
 
 SWEEP_OWN = ("grid", "random_", "samples", "seed", "jobs", "scheduler", "batch", "csv", "summary", "errors", "json",
-             "plot", "quiet", "table", "increment", "audit")
+             "plot", "quiet", "table", "increment", "audit", "numbers")
 SWEEP_OUTPUTS = ("csv", "summary", "errors", "json", "plot", "table")
 
 
@@ -80,9 +83,11 @@ def run_sweep_command(test, kw: dict, own: dict) -> int:
     increment = None
     if own.get("increment") is not None:
         increment = test.option("increment").parse(own["increment"], "cli")
+    # the headline numbers (most of a point's time: located on each run's solution) where an output shows them
+    numbers = own["numbers"] if own["numbers"] is not None else bool(paths.get("summary") or paths.get("plot"))
     res = run_sweep(test.name, given, own["grid"], own["random_"], own["samples"], own["seed"], own["jobs"],
                     own["scheduler"], own["batch"], progress=not own["quiet"], command=command_line(),
-                    audit=own["audit"], source="cli")
+                    audit=own["audit"], source="cli", numbers=numbers)
     meta = res.metadata
     st = meta["status"]
     failed = st["ok"] + st["limit"] == 0

@@ -53,6 +53,9 @@ OWN_OPTIONS = {o.name: o for o in (
     Option("audit", "bool", True, "estimate each run's left-out effects as a single run does (warnings in "
            "--summary); --no-audit skips it (the curves are the same, the sweep faster)",
            flag="--audit/--no-audit"),
+    Option("numbers", "bool", True, "the headline numbers of every point and model in the summary, located on each "
+           "run's solution as a single run's; off, the summary keeps status, cost and warnings (the tables are the "
+           "same, the sweep about four times faster)", flag="--numbers/--no-numbers"),
 )}
 TASKS_PER_WORKER = 4  # automatic batches aim at this many tasks per worker (load balance vs overhead)
 STATUS_OK, STATUS_LIMIT, STATUS_FAILED, STATUS_ERROR = "ok", "limit", "failed", "error"
@@ -103,6 +106,7 @@ class Batch:
     audit: bool = True  # the lab's post-run estimate of left-out effects (warnings); the curves do not depend on it
     source: str = "api"
     command: str = ""
+    numbers: bool = True  # each run's headline numbers in its summary row (the tables do not depend on it)
 
 
 @dataclass
@@ -212,7 +216,7 @@ def run_points(batch: Batch, progress=None) -> Packed:
             outcomes.append(run_point(batch, index, values, test, command))
             if progress is not None:
                 progress.update(1)
-    finish_points(test, outcomes)
+    finish_points(test, outcomes, batch.numbers)
     return pack(outcomes, time.perf_counter() - t0)
 
 
@@ -253,9 +257,10 @@ def _error_row(models: str, e: Exception) -> dict:
             "message": f"{type(e).__name__}: {' '.join(str(e).split())}"}
 
 
-def finish_points(test, outcomes: list) -> None:
+def finish_points(test, outcomes: list, numbers: bool = True) -> None:
     """The tables and summary rows of the points that ran (their runs then let go): the axisymmetric columns of all
-    their runs at once (gshlab.tensor.axisym_columns, element by element: each run's the same as its own)."""
+    their runs at once (gshlab.tensor.axisym_columns, element by element: each run's the same as its own);
+    ``numbers``: the headline numbers in the summary rows."""
     import numpy as np
 
     from ..tensor import axisym_columns
@@ -275,11 +280,26 @@ def finish_points(test, outcomes: list) -> None:
                 shared[id(r)] = {c: v[b - len(r.t):b] for c, v in cols.items()}
     for o in ran:
         run, o.run = o.run, None
-        _finish(test, o, run, [shared.get(id(r)) for r in run.results] if hasattr(run, "columns") else None)
+        _finish(test, o, run, [shared.get(id(r)) for r in run.results] if hasattr(run, "columns") else None, numbers)
 
 
-def _finish(test, out: PointOutcome, run, axisym: list | None) -> None:
-    """A point's table (``axisym``: its runs' axisymmetric columns, None where not made) and summary rows."""
+def _curve_of(run, r, k: int, numeric: dict, labels, starts: tuple):
+    """What the headline numbers of the point's k-th run ``r`` are read from: the run itself where it kept its
+    solution (located on it: gshlab.tests_lab.metrics), else its rows of the point's table (``labels``: the models
+    of the rows where two runs share a label, else None and the runs' rows are the slices at ``starts``)."""
+    if getattr(run, "numbers", None) and getattr(r, "solution", None) is not None:
+        return r
+    if labels is not None:
+        rows = labels == r.model.label
+        return {c: v[rows] for c, v in numeric.items()}
+    if len(run.results) == 1:
+        return numeric
+    return {c: v[starts[k]:starts[k + 1]] for c, v in numeric.items()}
+
+
+def _finish(test, out: PointOutcome, run, axisym: list | None, numbers: bool = True) -> None:
+    """A point's table (``axisym``: its runs' axisymmetric columns, None where not made) and summary rows (with the
+    headline numbers where ``numbers``)."""
     from ..tests_lab.common import Labels
 
     try:
@@ -309,16 +329,8 @@ def _finish(test, out: PointOutcome, run, axisym: list | None) -> None:
         name = r.model.label
         st, reason, _ = status.get(name, (STATUS_OK, "", ""))
         row = {"model": name, "status": st, "reason": reason}
-        if getattr(run, "numbers", None) and getattr(r, "solution", None) is not None:
-            g = r  # its numbers located on the run's solution (gshlab.tests_lab.metrics)
-        elif not by_slice:
-            rows = labels == name
-            g = {c: v[rows] for c, v in numeric.items()}
-        elif len(run.results) == 1:
-            g = numeric
-        else:
-            g = {c: v[starts[k]:starts[k + 1]] for c, v in numeric.items()}
-        row.update(test.headline(g))
+        if numbers:
+            row.update(test.headline(_curve_of(run, r, k, numeric, labels, starts)))
         stats = getattr(r, "stats", None)
         if stats is not None:
             row.update(steps=stats.steps, rhs_evals=stats.rhs_evals, error_estimate=stats.error_estimate,
@@ -795,13 +807,13 @@ def _probe_points(axes: list, points: list) -> list:
 
 
 def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0, jobs=None, scheduler=None,
-              batch=None, progress=False, command=None, audit=True, source="api") -> SweepResult:
-    """Run ``test`` over the points. ``options`` are the test's options, and ``samples`` … ``audit`` the sweep's own
+              batch=None, progress=False, command=None, audit=True, source="api", numbers=True) -> SweepResult:
+    """Run ``test`` over the points. ``options`` are the test's options, and ``samples`` … ``numbers`` the sweep's own
     (:data:`OWN_OPTIONS`): command-line text with ``source='cli'``, Python values otherwise (see :func:`sweep` for
     the Python-friendly entry point)."""
     own = dict(samples=samples, seed=seed, jobs=jobs, scheduler=scheduler, batch=batch, progress=progress,
-               audit=audit)
-    samples, seed, jobs, scheduler, batch, progress, audit = (
+               audit=audit, numbers=numbers)
+    samples, seed, jobs, scheduler, batch, progress, audit, numbers = (
         OWN_OPTIONS[k].default if v is None else OWN_OPTIONS[k].parse(v, source) if source == "cli"
         else OWN_OPTIONS[k].check(v, source) for k, v in own.items())
     lab, base, axes, points, models = prepare(test, dict(options), grid, random, samples, seed, source)
@@ -811,7 +823,7 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
     size = batch_size(len(points), jobs, batch)
 
     def make(pts):
-        return Batch(lab.name, base, axes, pts, audit, source, command)
+        return Batch(lab.name, base, axes, pts, audit, source, command, numbers)
 
     batches = [make([(i, points[i]) for i in range(k, min(k + size, len(points)))])
                for k in range(0, len(points), size)]
@@ -839,7 +851,8 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
     packs.sort(key=lambda p: p.first)
     return assemble(lab, base, axes, points, packs, envs, dict(
         command=command, jobs=jobs, scheduler=scheduler, where=where, batch=size,
-        batches=len(batches), seconds=seconds, samples=samples, seed=seed, models=models, audit=audit))
+        batches=len(batches), seconds=seconds, samples=samples, seed=seed, models=models, audit=audit,
+        numbers=numbers))
 
 
 def assemble(kind, base, axes, points, packs, envs, info) -> SweepResult:
@@ -895,6 +908,7 @@ def assemble(kind, base, axes, points, packs, envs, info) -> SweepResult:
         "task_seconds": sum(p.seconds for p in packs),
         "runs_per_second": runs / info["seconds"] if info["seconds"] > 0 else None,
         "audit": info["audit"],
+        "numbers": info["numbers"],
         "base_options": _jsonable_args(base),
         "environment": worker_environment(),
         "workers": envs,
@@ -926,7 +940,7 @@ def _jsonable_args(args: dict) -> dict:
 # ---------------------------------------------------------------------------------------------- Python API
 def sweep(test: str, grid: dict | list | None = None, random: dict | list | None = None, samples: int | None = None,
           seed: int = 0, jobs: int | None = 1, scheduler: str | None = None, batch: int | None = None,
-          progress: bool = False, audit: bool = True, **options) -> SweepResult:
+          progress: bool = False, audit: bool = True, numbers: bool = True, **options) -> SweepResult:
     """Run ``test`` ('triaxial', 'oedometer', 'cyclic', 'dss', 'envelope') over a grid; returns a
     :class:`SweepResult`.
 
@@ -935,6 +949,8 @@ def sweep(test: str, grid: dict | list | None = None, random: dict | list | None
     options as in ``gshlab.triaxial(...)`` (``model=``, ``material=``, ``drained=``, ``params={...}``, ...).
     ``jobs=1`` (the default here) runs in this process, ``jobs=N`` in N local processes, ``scheduler=`` on Dask.
     ``audit=False`` skips the lab's post-run estimate of left-out effects (its warnings); the curves are the same.
+    ``numbers=False`` leaves the headline numbers out of the summary (about four times faster; the tables are the
+    same).
     """
     _test(test)
     grid_items = _items(grid, "grid")
@@ -945,7 +961,7 @@ def sweep(test: str, grid: dict | list | None = None, random: dict | list | None
     if clash:
         raise InputError(f"{clash[0]} is swept; do not also give it as a fixed option")
     return run_sweep(test, options, grid_items, random_items, samples, seed, jobs, scheduler, batch, progress,
-                     command=f"gshlab.sweep({test!r})", audit=audit, source="api")
+                     command=f"gshlab.sweep({test!r})", audit=audit, source="api", numbers=numbers)
 
 
 def _items(spec, what: str) -> list:
