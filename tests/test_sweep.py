@@ -460,3 +460,15 @@ def test_envelope_command_default_is_the_soil_models(cli, tmp_path):
     assert set(df["e"]) == {0.7}  # one start for all of them (karlsruhe carries every soil model)
     code, _, err = cli("envelope", "--directions", "2")
     assert code == 2 and one_error_line(err)
+
+
+def test_a_sweep_figure_without_numbers_says_why_its_headline_panel_is_empty():
+    from gshlab.studies.figures import sweep_figure
+
+    res = sweep("triaxial", model="vw", grid={"p0": [50.0, 100.0]}, points=20, numbers=False)
+    fig = sweep_figure("triaxial", res.frame, res.summary, res.axes, res.metadata)
+    texts = [t.get_text() for a in fig.axes for t in a.texts]
+    assert any("q_max against p0: not made" in t and "--no-numbers" in t for t in texts), texts
+    full = sweep("triaxial", model="vw", grid={"p0": [50.0, 100.0]}, points=20)
+    fig = sweep_figure("triaxial", full.frame, full.summary, full.axes, full.metadata)
+    assert not any("not made" in t.get_text() for a in fig.axes for t in a.texts)

@@ -253,6 +253,10 @@ def sweep_figure(test: str, long, summary, axes: list, metadata: dict | None = N
             _legend(ax[1], fontsize=8)
     else:
         ax[1].set_axis_off()
+        if key_x is not None and (metadata or {}).get("numbers") is False:  # said, not left blank
+            ax[1].text(0.5, 0.5, f"{head} against {key_x}: not made\n(the sweep ran with --no-numbers; --numbers or "
+                       "--summary makes the headline numbers)", ha="center", va="center", fontsize=9,
+                       transform=ax[1].transAxes, color="0.3")
     for a in ax:
         a.grid(True, alpha=0.3)
     what = {"dss": "DSS"}.get(test, test)
