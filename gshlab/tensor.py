@@ -199,8 +199,7 @@ def axisym_columns(sig, eps) -> dict:
     eps_r = 0.5 * (eps[:, 1] + eps[:, 2])
     p = (sig[:, 0] + sig[:, 1] + sig[:, 2]) / 3.0
     q = sig_a - sig_r
-    with np.errstate(divide="ignore", invalid="ignore"):
-        eta = np.where(np.abs(p) > 0.0, q / np.where(p == 0.0, 1.0, p), 0.0)
+    eta = np.divide(q, p, out=np.zeros_like(q), where=np.abs(p) > 0.0)  # 0 where p is 0 (or not a number)
     return {
         "eps_a": eps_a,
         "eps_r": eps_r,
