@@ -273,11 +273,11 @@ class ColumnsAt(Mapping):
 
     def _group(self, source: str) -> dict:
         r = self._result
+        if source == "axisym":  # the one group most numbers read: nothing else made for it
+            return axisym_columns(stress_of(r.model, self._y), self._y[:, :6])
         t = np.concatenate([r.t[:1], self._t])
         if source == "step":
             return {"step": np.interp(t, r.t, np.arange(len(r.t), dtype=float))}
-        if source == "axisym":
-            return axisym_columns(stress_of(r.model, self._y), self._y[:, :6])
         if source == "state":
             ends, cycles = r._segments()
             seg = np.minimum(np.searchsorted(ends, self._t, side="left"), len(ends) - 1)

@@ -256,19 +256,9 @@ def dirk_step(cp, tab, y, fy, h, D, sw, work, norm):
                 for k in range(ny):
                     Z[k] += dZ[k]
                 nrm = error_norm(dZ, y, Z, blk, nfloor)
-                if not math.isfinite(nrm):
-                    break
-                if it > 0:
-                    theta = nrm / nrm_prev if nrm_prev > 0.0 else 0.0
-                    if theta >= 0.99:
-                        # no contraction left: converged if that is round-off, diverging otherwise
-                        ok = nrm <= ROUNDOFF
-                        break
-                    if theta > theta_max:
-                        theta_max = theta
-                    eta = theta / (1.0 - theta)
-                if eta * nrm <= ntol or nrm <= 1e-3 * ROUNDOFF:
-                    ok = True
+                verdict, eta, theta_max = _newton_verdict(it, nrm, nrm_prev, eta, theta_max, ntol, -1)
+                if verdict != 0:
+                    ok = verdict > 0
                     break
                 nrm_prev = nrm
             if not ok:
@@ -299,6 +289,29 @@ def dirk_step(cp, tab, y, fy, h, D, sw, work, norm):
 #: coefficients of Ω(θ) = ∫₀^θ (t − c1)(t − c2)(t − 1) dt (θ¹ … θ⁴) and Ω′(0) = −c1 c2
 CO_T, CO_TI, CO_GAMMA, CO_ALPHA, CO_BETA, CO_DD, CO_C, CO_OMEGA, CO_OMEGA0 = 0, 9, 18, 19, 20, 21, 24, 27, 31
 CO_SIZE = 32
+
+
+@kernel(inline=True)
+def _newton_verdict(it, nrm, nrm_prev, eta, theta_max, ntol, left):
+    """A simplified-Newton iteration judged by the norm ``nrm`` of its increment (the previous one's ``nrm_prev``):
+    (verdict, η, θ_max), verdict 1 converged (η·nrm ≤ ntol, or below round-off), −1 failed (not finite; no
+    contraction left, θ ≥ 0.99, beyond round-off; or, with ``left`` ≥ 0 iterations left, η·nrm·θ^left > ntol: they
+    cannot reach ntol at this rate), 0 go on. From the second iteration θ = nrm/nrm_prev, η = θ/(1 − θ) and θ_max
+    the largest θ."""
+    if not math.isfinite(nrm):
+        return -1, eta, theta_max
+    if it > 0:
+        theta = nrm / nrm_prev if nrm_prev > 0.0 else 0.0
+        if theta >= 0.99:  # no contraction left: converged if that is round-off, diverging otherwise
+            return (1 if nrm <= ROUNDOFF else -1), eta, theta_max
+        if theta > theta_max:
+            theta_max = theta
+        eta = theta / (1.0 - theta)
+        if left >= 0 and eta * nrm * theta ** left > ntol:
+            return -1, eta, theta_max
+    if eta * nrm <= ntol or nrm <= 1e-3 * ROUNDOFF:
+        return 1, eta, theta_max
+    return 0, eta, theta_max
 
 
 @kernel
@@ -449,22 +462,12 @@ def radau_step(cp, tab, y, fy, h, D, sw, work, norm):
             nrm = 0.0
             for i in range(3):
                 nrm = max(nrm, error_norm(F[i], y, y, blk, nfloor))
-            if not math.isfinite(nrm):
-                break
-            if it > 0:
-                theta = nrm / nrm_prev if nrm_prev > 0.0 else 0.0
-                if theta >= 0.99:
-                    ok = nrm <= ROUNDOFF
-                    break
-                if theta > theta_max:
-                    theta_max = theta
-                eta = theta / (1.0 - theta)
-                # the iterations left cannot bring it below the tolerance at this rate: give up early (adaptive
-                # steps only: a smaller step will do; a fixed step has no other)
-                if adaptive and eta * nrm * theta ** (NEWTON_MAX - 1 - it) > ntol:
-                    break
-            if eta * nrm <= ntol or nrm <= 1e-3 * ROUNDOFF:
-                ok = True
+            # adaptive steps give up early where the iterations left cannot reach the tolerance (a smaller step will
+            # do; a fixed step has no other)
+            verdict, eta, theta_max = _newton_verdict(it, nrm, nrm_prev, eta, theta_max, ntol,
+                                                      NEWTON_MAX - 1 - it if adaptive else -1)
+            if verdict != 0:
+                ok = verdict > 0
                 break
             nrm_prev = nrm
         if ok:
