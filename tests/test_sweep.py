@@ -326,6 +326,24 @@ def test_without_numbers_the_tables_are_the_same_and_the_summary_says_status_and
     assert not {"q_max", "phi_peak_deg", "E50"} & set(bare.summary.columns)
 
 
+def test_without_numbers_runs_keep_no_solution_but_where_the_void_ratio_check_locates_on_one(monkeypatch):
+    import gshlab.tests_lab.common as common
+
+    kept = []
+    simulate = common.simulate
+    monkeypatch.setattr(common, "simulate", lambda *a, **k: kept.append(k["keep_solution"]) or simulate(*a, **k))
+    sweep("triaxial", model="vw", grid={"p0": [50.0, 100.0]}, points=20, numbers=False)
+    assert kept == [False, False]  # vw has density bounds of its own: nothing located on its solution
+    # GSH on the seed-elastic karlsruhe set leaves the sand's range below 1 MPa (tests/test_presets.py): the
+    # crossing is located on the solution with or without the numbers, the warning the same
+    opts = dict(model="gsh", material="karlsruhe", grid={"sigma_max": [1000.0]})
+    kept.clear()
+    bare, full = sweep("oedometer", numbers=False, **opts), sweep("oedometer", **opts)
+    assert kept == [True, True]
+    (w,) = bare.summary["warnings"]
+    assert "void ratio leaves the range" in w and "at eps_a = " in w and w == full.summary["warnings"].iloc[0]
+
+
 def test_the_command_line_locates_numbers_where_an_output_shows_them(cli, tmp_path):
     base = ("sweep", "triaxial", "--model", "vw", "--grid", "p0=50,100", "--points", "20", "-q", "--jobs", "1")
     for extra, numbers in (((), False), (("--summary", tmp_path / "s.csv"), True),

@@ -203,7 +203,7 @@ def run_points(batch: Batch, progress=None) -> Packed:
     """The points of ``batch``, one after another, packed (``progress``: updated after each point). Their tables
     and summaries are made once every point has run (:func:`finish_points`)."""
     from .. import jit
-    from ..tests_lab.common import audit_disabled
+    from ..tests_lab.common import audit_disabled, numbers_unneeded
 
     test = _test(batch.test)
     command = batch.command or f"gshlab sweep {test.name}"
@@ -211,7 +211,8 @@ def run_points(batch: Batch, progress=None) -> Packed:
     outcomes = []
     # the kernel cache's notices are printed (they are about this process, not a point)
     with jit.messages_to(sys.stderr), contextlib.redirect_stderr(_Discard()), _without_cyclic_gc(), \
-            (contextlib.nullcontext() if batch.audit else audit_disabled()):
+            (contextlib.nullcontext() if batch.audit else audit_disabled()), \
+            (contextlib.nullcontext() if batch.numbers else numbers_unneeded()):
         for index, values in batch.points:
             outcomes.append(run_point(batch, index, values, test, command))
             if progress is not None:

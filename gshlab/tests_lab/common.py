@@ -589,12 +589,12 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
         left = None if deadline is None else max(deadline - time.monotonic(), 1e-9)
         with blaming_given_parameters(values, model):
             res = simulate(model, path, start, integrator=values["integrator"], tol=values["tol"],
-                           max_steps=values["max_steps"], max_seconds=left, keep_solution=numbers is not None,
-                           y0=y0)
+                           max_steps=values["max_steps"], max_seconds=left, y0=y0,
+                           keep_solution=numbers is not None and (_NUMBERS.get() or _void_ratio_checked(model) is not None))
         if extra is not None:
             res.extra.update(extra(res))
             res.lab_columns = extra
-        check_void_ratio(res, getattr(model, "material", None))
+        check_void_ratio(res)
         check_calibration_density(res, getattr(model, "material", None))
         if _AUDIT.get():
             interpreted = not jit.consider_switch()  # the audit's kernels: compiled where the run has found it pays
@@ -688,8 +688,16 @@ def counting_rows():
 VOID_RATIO_POLICY = "warning"
 
 
-def check_void_ratio(res, material: str | None) -> None:
-    """Where the run's void ratio leaves the range of ``material`` (:class:`gshlab.materials.VoidRatioRange`):
+def _void_ratio_checked(model):
+    """The void-ratio range :func:`check_void_ratio` holds ``model``'s runs to (None: its material has none, or the
+    model has density bounds of its own)."""
+    material = getattr(model, "material", None)
+    voids = get_material(material).void_ratio_range if material else None
+    return None if voids is None or {"e_below_ed", "e_above_ei"} & set(model.limits) else voids
+
+
+def check_void_ratio(res) -> None:
+    """Where the run's void ratio leaves the range of its model's material (:class:`gshlab.materials.VoidRatioRange`):
     warn once (``res.warnings``, stderr) naming the bound, where it is crossed and the state furthest out, and record
     it as ``res.void_ratio_range`` (the JSON's ``runs[].void_ratio_range``).
 
@@ -701,9 +709,10 @@ def check_void_ratio(res, material: str | None) -> None:
 
     from .metrics import Curve
 
-    voids = get_material(material).void_ratio_range if material else None
-    if voids is None or len(res.void_ratio) == 0 or {"e_below_ed", "e_above_ei"} & set(res.model.limits):
+    voids = _void_ratio_checked(res.model)
+    if voids is None or len(res.void_ratio) == 0:
         return
+    material = res.model.material
     sig = res.stress
     e, p = res.void_ratio, (sig[:, 0] + sig[:, 1] + sig[:, 2]) / 3.0  # the rows' mean stress (as the table's p)
     out = voids.departure(e, p)
@@ -764,6 +773,8 @@ def check_calibration_density(res, material: str | None) -> None:
 
 
 _AUDIT = contextvars.ContextVar("gshlab_audit", default=True)
+#: whether runs keep their continuous solutions for the numbers located on them (:func:`numbers_unneeded`)
+_NUMBERS = contextvars.ContextVar("gshlab_numbers", default=True)
 
 
 @contextlib.contextmanager
@@ -775,6 +786,18 @@ def audit_disabled():
         yield
     finally:
         _AUDIT.reset(token)
+
+
+@contextlib.contextmanager
+def numbers_unneeded():
+    """Inside this block no one reads a run's numbers (a sweep without them): runs keep no continuous solution
+    but where the void-ratio check locates a crossing on it (the tables and warnings are the same; ~12 % of a vw
+    sweep's time goes to keeping them)."""
+    token = _NUMBERS.set(False)
+    try:
+        yield
+    finally:
+        _NUMBERS.reset(token)
 
 
 def audit(res, scene: str | None, auto: bool = True, values: dict | None = None) -> None:
