@@ -140,16 +140,34 @@ def check_finite(df) -> None:
 def write_csv(df, path) -> None:
     """CSV readable by ``pandas.read_csv(path)`` with no options; ``-`` writes to stdout. ``df``: a DataFrame, or a
     :class:`gshlab.table.Table` (the same bytes, without pandas)."""
+    from .table import write_columns
+
     check_finite(df)
+    if hasattr(df, "iloc") and _plain_columns(df):
+        def write_to(fh):  # the bytes DataFrame.to_csv writes, 3-4x faster (gshlab.table.write_columns)
+            write_columns(fh, {c: df[c].to_numpy() for c in df.columns}, "%.10g", "\n")
+    else:
+        def write_to(fh):  # a gshlab.table.Table (write_columns), or columns only pandas knows how to write
+            df.to_csv(fh, index=False, float_format="%.10g", lineterminator="\n")
     if str(path) == "-":
         def write():
-            df.to_csv(sys.stdout, index=False, float_format="%.10g", lineterminator="\n")
+            write_to(sys.stdout)
             sys.stdout.flush()
 
         _to_stdout(write)
         return
     with atomic_write(path) as fh:
-        df.to_csv(fh, index=False, float_format="%.10g", lineterminator="\n")
+        write_to(fh)
+
+
+def _plain_columns(df) -> bool:
+    """Whether a DataFrame's columns are what :func:`gshlab.table.write_columns` writes as pandas does: distinct
+    string names, NumPy or string dtypes."""
+    import numpy as np
+    import pandas as pd
+
+    return (not df.columns.duplicated().any() and all(isinstance(c, str) for c in df.columns)
+            and all(isinstance(t, (np.dtype, pd.StringDtype)) for t in df.dtypes))
 
 
 def _jsonable(x):

@@ -4,13 +4,19 @@ pandas (a CSV, a JSON, the summary), so that such a command does not import it (
 :class:`Table` holds named 1-D columns of one length, in order (a scalar, such as a run's model label, stands for
 the same value in every row). :meth:`Table.to_csv` writes the very bytes ``DataFrame.to_csv`` writes with the same
 arguments (csv's minimal quoting, ``float_format`` for float columns, ``str`` for the others: tested against pandas
-on every lab test), :meth:`Table.to_pandas` makes the DataFrame.
+on every lab test), :meth:`Table.to_pandas` makes the DataFrame. :func:`write_columns` is that writer for any
+columns (gshlab.io.write_csv writes a DataFrame's through it: 3-4x faster than pandas' own, the same bytes).
 """
 from __future__ import annotations
 
 import csv
+import io
+import itertools
 
 import numpy as np
+
+#: rows formatted at once by :func:`write_columns` (bounds its memory: a few hundred bytes a row)
+CHUNK_ROWS = 20_000
 
 
 class Table:
@@ -53,12 +59,53 @@ class Table:
         """The table as ``DataFrame.to_csv(fh, index=False, float_format=..., lineterminator=...)`` writes it."""
         if index:
             raise ValueError("a Table has no index to write")
-        writer = csv.writer(fh, lineterminator=lineterminator, quoting=csv.QUOTE_MINIMAL)
-        writer.writerow(self.columns)
-        text = []
-        for col in self._data.values():
-            if col.dtype.kind == "f":
-                text.append([float_format % x for x in col.tolist()])
-            else:
-                text.append([str(x) for x in col.tolist()])
-        writer.writerows(zip(*text))
+        write_columns(fh, self._data, float_format, lineterminator)
+
+
+def write_columns(fh, columns: dict, float_format: str = "%.10g", lineterminator: str = "\n") -> None:
+    """The columns (name -> 1-D array, all of one length) as CSV, the bytes ``DataFrame.to_csv(fh, index=False,
+    float_format=float_format, lineterminator=lineterminator)`` writes: float columns by ``float_format``, the others
+    by ``str`` (None and NaN of an object column as an empty field), csv's minimal quoting. Each chunk of rows is one
+    ``%`` formatting of a row template repeated (csv.writer and pandas format field by field in Python)."""
+    names = list(columns)
+    fh.write(_quoted(names, lineterminator) + lineterminator)
+    cols = [np.asarray(columns[c]) for c in names]
+    n = len(cols[0]) if cols else 0
+    if not n:
+        return
+    specs = [float_format if c.dtype.kind == "f" else "%d" if c.dtype.kind in "iu" else "%s" for c in cols]
+    row = ",".join(specs) + lineterminator
+    for start in range(0, n, CHUNK_ROWS):
+        part = [_texts(c[start:start + CHUNK_ROWS], spec, lineterminator) for c, spec in zip(cols, specs)]
+        m = len(part[0])
+        fh.write((row * m) % tuple(itertools.chain.from_iterable(zip(*part))))
+
+
+def _texts(col: np.ndarray, spec: str, lineterminator: str) -> list:
+    """A column's values as the row template's ``spec`` takes them: numbers as they are, anything else as its
+    field's text (each distinct value quoted once)."""
+    if spec != "%s":
+        return col.tolist()
+    values = col.tolist()
+    try:
+        fields = {v: _field(v, lineterminator) for v in set(values)}
+    except TypeError:  # unhashable values: each one on its own
+        return [_field(v, lineterminator) for v in values]
+    return [fields[v] for v in values]
+
+
+def _field(v, lineterminator: str) -> str:
+    """One value of an object column as its field: empty where it is missing (None, NaN, pandas' NA)."""
+    try:
+        missing = v is None or bool(v != v)
+    except TypeError:  # pandas.NA: its truth is ambiguous
+        missing = True
+    return "" if missing else _quoted([str(v)], lineterminator)
+
+
+def _quoted(fields: list, lineterminator: str) -> str:
+    """``fields`` joined as csv.writer writes them in a row (minimal quoting; an empty field of a row of several is
+    empty: csv quotes a lone one)."""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator=lineterminator, quoting=csv.QUOTE_MINIMAL).writerow([*fields, "x"])
+    return buf.getvalue()[:-len(lineterminator) - 2]

@@ -96,3 +96,43 @@ def test_random_tables_are_written_as_pandas_writes_them(columns):
     data = {"model": label, "x": np.array(floats), "k": np.array(ints, dtype=np.int64), "name": np.array(text,
             dtype=object), "flag": np.array(flags), "odd, name": np.array(floats) * -1.0}
     assert _csv(Table(data)) == _csv(pd.DataFrame(data))
+
+
+def _written(df) -> str:
+    import tempfile
+
+    from gshlab.io import write_csv
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "t.csv"
+        write_csv(df, path)
+        return path.read_text()
+
+
+_CELLS = st.one_of(st.none(), _FLOATS, _TEXT, st.integers(-5, 5), st.just(float("nan")))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, database=None)
+@given(st.integers(0, 5).flatmap(lambda n: st.tuples(
+    st.lists(_FLOATS, min_size=n, max_size=n), st.lists(st.integers(0, 2**63), min_size=n, max_size=n),
+    st.lists(st.one_of(st.none(), _TEXT), min_size=n, max_size=n), st.lists(_CELLS, min_size=n, max_size=n),
+    st.lists(st.booleans(), min_size=n, max_size=n))))
+def test_write_csv_writes_a_data_frame_as_pandas_does(columns):
+    floats, uints, text, mixed, flags = columns
+    df = pd.DataFrame({"x": np.array(floats, dtype=float), "u": np.array(uints, dtype=np.uint64),
+                       "s": pd.array(text, dtype="string"), "o": pd.Series(mixed, dtype=object),
+                       "flag": np.array(flags, dtype=bool), 'a "b", c': np.array(floats, dtype=float) / 3.0})
+    assert _written(df) == _csv(df)
+
+
+def test_write_csv_writes_long_tables_chunk_by_chunk_as_pandas_does(monkeypatch):
+    import gshlab.table
+
+    monkeypatch.setattr(gshlab.table, "CHUNK_ROWS", 7)
+    rng = np.random.default_rng(1)
+    df = pd.DataFrame({"model": np.repeat(["vw", "gsh,x"], 25), "step": np.arange(50), "q": rng.normal(size=50) * 1e3})
+    assert _written(df) == _csv(df)
+    # columns it does not know are written by pandas itself (a categorical, duplicate names)
+    assert _written(df.astype({"model": "category"})) == _csv(df)
+    twice = pd.concat([df, df["q"]], axis=1)
+    assert _written(twice) == _csv(twice)
