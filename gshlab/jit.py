@@ -10,7 +10,8 @@ result; every run reports the one it used (``backend`` in the JSON, ``--verbose`
   them costs (:data:`SWITCH_SECONDS`, the rule of the ski rental: at most about twice what the better choice costs). A
   segment of a path that outgrows its interpreted step budget is redone compiled from its start, which gives the
   same numbers. A short command (the README's) therefore never loads numba, a long one runs compiled after a
-  fraction of a second. A cache that is not complete yet is filled by one detached, niced background process
+  fraction of a second; a sweep's batch, whose work is known from its first point, switches right after that point
+  where the batch would pass SWITCH_SECONDS anyway (:func:`expect`). A cache that is not complete yet is filled by one detached, niced background process
   (``python -m gshlab.warm``, :func:`start_background`): no command waits for a compile; until it is done,
   commands run interpreted. ``GSHLAB_BACKGROUND_COMPILE=0`` keeps that process from starting (the cache is then
   filled only by ``python -m gshlab.warm`` or ``GSHLAB_JIT=1`` runs).
@@ -445,6 +446,13 @@ def consider_switch() -> bool:
     """At a point where the kernels may change (between segments, before an audit): switch to the compiled ones if
     this process runs ``auto``, has spent :data:`SWITCH_SECONDS` interpreted and the cache is complete; start the
     background compiler where it is not. Whether compiled kernels run now."""
+    return expect(0.0)
+
+
+def expect(seconds: float) -> bool:
+    """Before work known to cost about ``seconds`` more interpreted (the rest of a sweep's batch, from its first
+    point): :func:`consider_switch`, counting that work as spent — a process that will pass SWITCH_SECONDS anyway
+    switches now instead of after renting that long. Whether compiled kernels run now."""
     global MODE, ENABLED
     if _ACTIVE or MODE != "auto":
         return _ACTIVE
@@ -454,7 +462,12 @@ def consider_switch() -> bool:
     if not cache_complete():
         start_background()
         return False
-    return _SPENT[0] >= SWITCH_SECONDS and activate()
+    return _SPENT[0] + seconds >= SWITCH_SECONDS and activate()
+
+
+def interpreted_seconds() -> float:
+    """The interpreted kernel work (CPU seconds) this process has booked (:func:`note_interpreted`)."""
+    return _SPENT[0]
 
 
 def step_budget(max_steps: int, implicit: bool = False) -> int | None:

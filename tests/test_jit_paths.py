@@ -233,3 +233,36 @@ def test_the_background_compiler_runs_every_lab_test_model_and_integrator():
     specs = {m for _, options in runs for m in str(options.get("model", "")).split(",") if m}
     assert {m.split("+")[0] for m in specs} | {"vw"} >= set(MODELS)
     assert {options.get("integrator") for _, options in runs} >= set(registry())
+
+
+SWEEP = """
+import json, sys
+import gshlab
+from gshlab import jit
+
+n = int(sys.argv[1])
+res = gshlab.sweep("triaxial", model="vw", grid={"p0": [50.0 + 5.0 * k for k in range(n)]}, points=20, jobs=1,
+                   numbers=False)
+print(json.dumps({"active": jit.active(), "spent": jit.interpreted_seconds(), "ok": int(res.summary.status.eq("ok").sum()),
+                  "q": res.frame["q"].tolist()}))
+"""
+
+
+@NEEDS_NUMBA
+def test_a_sweep_switches_after_its_first_point_where_its_batch_would_pay_for_it(tmp_path):
+    """The rest of a batch is known work: an ``auto`` process switches once its first point shows the batch would
+    pass SWITCH_SECONDS interpreted (instead of renting that long first), and not for a batch that would not."""
+    env = _complete_cache(tmp_path)
+    script = tmp_path / "sweep.py"
+    script.write_text(SWEEP)
+
+    def sweep(n, **extra):
+        done = subprocess.run([sys.executable, str(script), str(n)], check=True, env=dict(env, **extra),
+                              cwd=tmp_path, timeout=600, capture_output=True, text=True)
+        return json.loads(done.stdout.splitlines()[-1])
+
+    small, large, compiled = sweep(2), sweep(80), sweep(80, GSHLAB_JIT="1")
+    assert not small["active"] and small["ok"] == 2
+    # the first point interpreted (well below the rental's SWITCH_SECONDS), the other 79 compiled
+    assert large["active"] and 0.0 < large["spent"] < 0.5 * jit.SWITCH_SECONDS and large["ok"] == 80
+    assert large["q"] == compiled["q"]

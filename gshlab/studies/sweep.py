@@ -213,8 +213,11 @@ def run_points(batch: Batch, progress=None) -> Packed:
     with jit.messages_to(sys.stderr), contextlib.redirect_stderr(_Discard()), _without_cyclic_gc(), \
             (contextlib.nullcontext() if batch.audit else audit_disabled()), \
             (contextlib.nullcontext() if batch.numbers else numbers_unneeded()):
-        for index, values in batch.points:
+        for k, (index, values) in enumerate(batch.points):
+            spent = jit.interpreted_seconds()
             outcomes.append(run_point(batch, index, values, test, command))
+            if k == 0 and not jit.active():  # the rest of the batch is known work: switch now where it would
+                jit.expect((jit.interpreted_seconds() - spent) * (len(batch.points) - 1))
             if progress is not None:
                 progress.update(1)
     finish_points(test, outcomes, batch.numbers)
