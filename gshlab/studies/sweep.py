@@ -496,8 +496,11 @@ def _worker(conn, parent: int, beat=None) -> None:
             batch = conn.recv()
         except (EOFError, OSError):
             return
-        if batch is None:
-            return
+        if batch is None:  # retired: nothing is left to write, so the interpreter's teardown (0.3 s with numba's
+            # libraries loaded, which the sweep waits for) is skipped
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(0)
         try:
             reply = ("ok", run_batch(batch))
         except Exception as e:  # noqa: BLE001 - reported as the batch's error rows
