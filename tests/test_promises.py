@@ -518,7 +518,7 @@ def _signalling_workers_once(sig: int, total: int):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
 def test_killed_workers_lose_no_batch():
-    from gshlab.studies.sweep import Progress, execute_in_process, execute_local
+    from gshlab.studies.sweep import Progress, _frame_of_packs, execute_in_process, execute_local
 
     batches = _small_batches(12, 2)
     progress, killed = _signalling_workers_once(signal.SIGKILL, 12)
@@ -526,9 +526,9 @@ def test_killed_workers_lose_no_batch():
     assert killed
     assert [e for p in packs for e in p.errors] == []
     assert sorted(r["point"] for p in packs for r in p.summary) == list(range(12))
-    got = pd.concat([p.frame for p in sorted(packs, key=lambda p: p.first)], ignore_index=True)
+    got = _frame_of_packs([p.frame for p in sorted(packs, key=lambda p: p.first)])
     ref, _ = execute_in_process(batches, Progress(12, 1, enabled=False))
-    want = pd.concat([p.frame for p in ref], ignore_index=True)
+    want = _frame_of_packs([p.frame for p in ref])
     assert np.array_equal(got.select_dtypes("number").to_numpy(), want.select_dtypes("number").to_numpy())
     assert _workers(os.getpid()) == []
 

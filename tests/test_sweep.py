@@ -490,3 +490,26 @@ def test_a_sweep_figure_without_numbers_says_why_its_headline_panel_is_empty():
     full = sweep("triaxial", model="vw", grid={"p0": [50.0, 100.0]}, points=20)
     fig = sweep_figure("triaxial", full.frame, full.summary, full.axes, full.metadata)
     assert not any("not made" in t.get_text() for a in fig.axes for t in a.texts)
+
+
+def test_a_worker_s_batch_needs_no_pandas(tmp_path):
+    """A worker runs its batch and packs its table as columns without importing pandas (0.2 s of its start-up);
+    the sweep's process joins them into the same table as ever."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = tmp_path / "batch.py"
+    script.write_text("""
+import sys
+sys.modules["pandas"] = None  # any import of pandas fails
+from gshlab.studies.sweep import Batch, _items, prepare, run_batch
+lab, base, axes, points, _ = prepare("triaxial", {"model": "vw,gsh"}, _items({"p0": [50.0, 100.0]}, "grid"), [],
+                                     None, 0, "api")
+packed = run_batch(Batch(lab.name, base, axes, list(enumerate(points)), True, "api", "x", True))["packed"]
+assert isinstance(packed.frame, dict) and not packed.errors and len(packed.summary) == 4, packed.errors
+""")
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300,
+                          env=dict(__import__("os").environ, PYTHONPATH=str(root)))
+    assert done.returncode == 0, done.stderr

@@ -128,6 +128,8 @@ class Packed:
     column in front, summary and error rows carrying their ``point``."""
 
     first: int
+    #: the points' long table: its columns (name -> array) where every point has the same ones (the usual case: a
+    #: worker then needs no pandas, and :func:`assemble` joins arrays), else a DataFrame
     frame: object = None
     summary: list = field(default_factory=list)
     errors: list = field(default_factory=list)
@@ -137,7 +139,6 @@ class Packed:
 
 def pack(outcomes: list, seconds: float = 0.0) -> Packed:
     import numpy as np
-    import pandas as pd
 
     from ..tests_lab.common import Labels
 
@@ -145,13 +146,15 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
         pairs = [(i, f) for i, f in pairs if f is not None and len(f)]
         if not pairs:
             return None
+        import pandas as pd
+
         df = pd.concat([f for _, f in pairs], ignore_index=True, sort=False)
         df.insert(0, "point", np.repeat(np.array([i for i, _ in pairs], dtype=np.int64), [len(f) for _, f in pairs]))
         return df
 
     def joined_columns(pairs):
-        """The points' tables as one DataFrame: their columns concatenated (every point has the same columns in
-        the same order: the usual case; a column of labels, gshlab.tests_lab.common.Labels, made one array), else
+        """The points' tables as one: their columns concatenated (every point has the same columns in the same
+        order: the usual case; a column of labels, gshlab.tests_lab.common.Labels, made one array), else a DataFrame
         through pandas' concat of the points' DataFrames (the union of the columns, NaN where a point has none: as
         ever)."""
         pairs = [(i, c) for i, c in pairs if c is not None and len(c["model"])]
@@ -159,6 +162,8 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
             return None
         names = list(pairs[0][1])
         if any(list(c) != names for _, c in pairs[1:]):
+            import pandas as pd
+
             return joined([(i, pd.DataFrame(_arrays(c))) for i, c in pairs])
         rows = [len(c["model"]) for _, c in pairs]
         data = {"point": np.repeat(np.array([i for i, _ in pairs], dtype=np.int64), rows)}
@@ -168,7 +173,7 @@ def pack(outcomes: list, seconds: float = 0.0) -> Packed:
                 data[name] = Labels.joined(parts).array()
             else:
                 data[name] = np.concatenate([x.array() if isinstance(x, Labels) else x for x in parts])
-        return pd.DataFrame(data, copy=False)  # (the arrays are the batch's own)
+        return data
 
     return Packed(first=outcomes[0].index if outcomes else 0,
                   frame=joined_columns([(o.index, o.columns) for o in outcomes]),
@@ -862,6 +867,20 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
         numbers=numbers))
 
 
+def _frame_of_packs(frames: list):
+    """The packs' tables (:attr:`Packed.frame`: columns, or DataFrames) as one DataFrame, or None: columns with the
+    same names joined array by array, anything else by pandas' concat (the same table either way)."""
+    import numpy as np
+    import pandas as pd
+
+    if not frames:
+        return None
+    if all(isinstance(f, dict) and list(f) == list(frames[0]) for f in frames):
+        return pd.DataFrame({c: np.concatenate([f[c] for f in frames]) for c in frames[0]}, copy=False)
+    return pd.concat([f if isinstance(f, pd.DataFrame) else pd.DataFrame(f, copy=False) for f in frames],
+                     ignore_index=True, sort=False)
+
+
 def assemble(kind, base, axes, points, packs, envs, info) -> SweepResult:
     """Packed outcomes (sorted by point) -> the long table, the summary, the errors and the metadata."""
     import numpy as np
@@ -883,7 +902,7 @@ def assemble(kind, base, axes, points, packs, envs, info) -> SweepResult:
             return pd.DataFrame(columns=keys + ["point"] + empty_columns)
         return with_keys(pd.concat(tables, ignore_index=True, sort=False))
 
-    long = joined([p.frame for p in packs], ["model", "status"])
+    long = joined([_frame_of_packs([p.frame for p in packs if p.frame is not None])], ["model", "status"])
     long = long[[c for c in long.columns if c != "status"] + ["status"]]  # status last
     summary = joined([pd.DataFrame(p.summary) for p in packs if p.summary], ["model", "status"])
     err_cols = ["point", "model", "status", "reason", "message"]
