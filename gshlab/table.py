@@ -5,18 +5,26 @@ pandas (a CSV, a JSON, the summary), so that such a command does not import it (
 the same value in every row). :meth:`Table.to_csv` writes the very bytes ``DataFrame.to_csv`` writes with the same
 arguments (csv's minimal quoting, ``float_format`` for float columns, ``str`` for the others: tested against pandas
 on every lab test), :meth:`Table.to_pandas` makes the DataFrame. :func:`write_columns` is that writer for any
-columns (gshlab.io.write_csv writes a DataFrame's through it: 3-4x faster than pandas' own, the same bytes).
+columns (gshlab.io.write_csv writes a DataFrame's through it: 3-4x faster than pandas' own, the same bytes; a
+long table's second half formatted at the same time by a forked copy of the process).
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import itertools
+import os
 
 import numpy as np
 
 #: rows formatted at once by :func:`write_columns` (bounds its memory: a few hundred bytes a row)
 CHUNK_ROWS = 20_000
+#: a table of at least this many rows has its second half formatted by a forked copy of this process while this one
+#: formats the first (1 s of formatting for 250 000 rows of a sweep's 19 columns; a fork costs milliseconds)
+PARALLEL_ROWS = 200_000
+#: the stop signals a forked formatter dies of at once (their handlers in this process raise: gshlab.cli.signals)
+_STOPS = ("SIGINT", "SIGTERM", "SIGHUP")
 
 
 class Table:
@@ -75,10 +83,84 @@ def write_columns(fh, columns: dict, float_format: str = "%.10g", lineterminator
         return
     specs = [float_format if c.dtype.kind == "f" else "%d" if c.dtype.kind in "iu" else "%s" for c in cols]
     row = ",".join(specs) + lineterminator
-    for start in range(0, n, CHUNK_ROWS):
-        part = [_texts(c[start:start + CHUNK_ROWS], spec, lineterminator) for c, spec in zip(cols, specs)]
-        m = len(part[0])
-        fh.write((row * m) % tuple(itertools.chain.from_iterable(zip(*part))))
+
+    def rows(a: int, b: int):
+        """The text of rows a … b−1, chunk by chunk."""
+        for start in range(a, b, CHUNK_ROWS):
+            end = min(start + CHUNK_ROWS, b)
+            part = [_texts(c[start:end], spec, lineterminator) for c, spec in zip(cols, specs)]
+            yield (row * (end - start)) % tuple(itertools.chain.from_iterable(zip(*part)))
+
+    half = n // 2 if n >= PARALLEL_ROWS else n
+    with _elsewhere(rows, half, n) as rest:
+        for text in rows(0, half):
+            fh.write(text)
+        fh.write(rest())
+
+
+def _can_fork() -> bool:
+    """A copy of this process can format beside it: fork exists, there is a second core and no other thread (a
+    thread's locks are copied held)."""
+    import threading
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return hasattr(os, "fork") and cores > 1 and threading.active_count() == 1
+
+
+@contextlib.contextmanager
+def _elsewhere(rows, a: int, b: int):
+    """``rest()``: the text of rows a … b−1 (``rows(a, b)`` yields it chunk by chunk), formatted by a forked copy of
+    this process meanwhile (into an anonymous temporary file) where that can be done, else here, when asked — here
+    too where the copy failed. The copy never runs this process's code past its own: stop signals kill it (they
+    are held off across the fork, so none reaches it with this process's handlers), it ends with os._exit, and it is
+    killed if this block is left before its text is read."""
+    if a >= b or not _can_fork():
+        yield lambda: "".join(rows(a, b))
+        return
+    import signal
+    import tempfile
+
+    stops = {getattr(signal, name) for name in _STOPS if hasattr(signal, name)}
+    out = tempfile.TemporaryFile()
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, stops)
+    try:
+        pid = os.fork()
+    except OSError:
+        pid = -1
+    if pid == 0:  # the copy
+        code = 1
+        try:
+            for sig in stops:
+                signal.signal(sig, signal.SIG_DFL)
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+            with open(out.fileno(), "wb", closefd=False) as f:
+                for text in rows(a, b):
+                    f.write(text.encode("utf-8"))
+            code = 0
+        finally:
+            os._exit(code)
+    signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    child = [pid] if pid > 0 else []
+
+    def rest() -> str:
+        if child:
+            _, status = os.waitpid(child.pop(), 0)
+            if status == 0:
+                out.seek(0)
+                return out.read().decode("utf-8")
+        return "".join(rows(a, b))
+
+    try:
+        yield rest
+    finally:
+        if child:  # left early (an error, a stop signal): the copy is not needed
+            with contextlib.suppress(OSError):
+                os.kill(child[0], signal.SIGKILL)
+                os.waitpid(child[0], 0)
+        out.close()
 
 
 def _texts(col: np.ndarray, spec: str, lineterminator: str) -> list:

@@ -136,3 +136,66 @@ def test_write_csv_writes_long_tables_chunk_by_chunk_as_pandas_does(monkeypatch)
     assert _written(df.astype({"model": "category"})) == _csv(df)
     twice = pd.concat([df, df["q"]], axis=1)
     assert _written(twice) == _csv(twice)
+
+
+def _long_frame(n: int = 50):
+    rng = np.random.default_rng(2)
+    return pd.DataFrame({"model": np.repeat(["vw", "gsh,x"], n // 2), "step": np.arange(n),
+                         "q": rng.normal(size=n) * 1e3, "note": ["é\n\"x\""] * n})
+
+
+def test_a_long_table_s_second_half_formatted_by_a_forked_copy_is_the_same(monkeypatch):
+    import gshlab.table
+
+    monkeypatch.setattr(gshlab.table, "PARALLEL_ROWS", 10)
+    monkeypatch.setattr(gshlab.table, "CHUNK_ROWS", 7)
+    monkeypatch.setattr(gshlab.table, "_can_fork", lambda: True)  # (this process may hold threads of other tests)
+    forks = []
+    fork = os.fork
+    monkeypatch.setattr(os, "fork", lambda: forks.append(1) or fork())
+    df = _long_frame()
+    assert _written(df) == _csv(df) and forks == [1]
+
+
+def test_a_forked_formatter_that_fails_or_is_not_needed_costs_nothing_but_time(monkeypatch):
+    import gshlab.table
+
+    monkeypatch.setattr(gshlab.table, "PARALLEL_ROWS", 10)
+    monkeypatch.setattr(gshlab.table, "_can_fork", lambda: True)
+    parent, texts = os.getpid(), gshlab.table._texts
+
+    def failing_in(where):
+        def texts_(*a):
+            if (os.getpid() != parent) == (where == "copy"):
+                raise RuntimeError(f"fails in the {where}")
+            return texts(*a)
+        return texts_
+
+    pids = []
+    fork = os.fork
+    monkeypatch.setattr(os, "fork", lambda: pids.append(fork()) or pids[-1])
+    df = _long_frame()
+    monkeypatch.setattr(gshlab.table, "_texts", failing_in("copy"))
+    assert _written(df) == _csv(df)  # the copy failed: its half formatted here
+    monkeypatch.setattr(gshlab.table, "_texts", failing_in("parent"))
+    with pytest.raises(RuntimeError, match="fails in the parent"):
+        _written(df)
+    assert len(pids) == 2
+    for pid in pids:  # each copy ended and was reaped (the second killed: its text was not needed)
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
+
+
+def test_no_copy_of_the_process_formats_beside_another_thread():
+    import threading
+
+    from gshlab.table import _can_fork
+
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert not _can_fork()  # its locks would be copied held
+    finally:
+        stop.set()
+        other.join()
