@@ -17,19 +17,24 @@ ZERO_WHEN_MISSING = ("u_pore", "u_pore_end", "u_pore_max")
 
 
 def complete(df):
-    """(table without NaN, names of the columns left out)."""
-    df = df.copy()
-    dropped = []
+    """(table without NaN, names of the columns left out); ``df`` itself where it has no NaN (a sweep's long table
+    of a million rows is not copied: 0.5 s)."""
+    filled, dropped = {}, []
     for col in list(df.columns):
         s = df[col]
         if not s.isna().any():
             continue
         if col in ZERO_WHEN_MISSING:
-            df[col] = s.fillna(0.0)
+            filled[col] = s.fillna(0.0)
         elif s.dtype == object and not s.map(lambda v: isinstance(v, float)).any():
-            df[col] = s.fillna("")
+            filled[col] = s.fillna("")
         else:
             dropped.append(col)
+    if not filled and not dropped:
+        return df, dropped
+    df = df.copy()
+    for col, s in filled.items():
+        df[col] = s
     return df.drop(columns=dropped), dropped
 
 
