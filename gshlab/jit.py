@@ -11,10 +11,10 @@ result; every run reports the one it used (``backend`` in the JSON, ``--verbose`
   segment of a path that outgrows its interpreted step budget is redone compiled from its start, which gives the
   same numbers. A short command (the README's) therefore never loads numba, a long one runs compiled after a
   fraction of a second; a sweep's batch, whose work is known from its first point, switches right after that point
-  where the batch would pass SWITCH_SECONDS anyway (:func:`expect`). A cache that is not complete yet is filled by one detached, niced background process
-  (``python -m gshlab.warm``, :func:`start_background`): no command waits for a compile; until it is done,
-  commands run interpreted. ``GSHLAB_BACKGROUND_COMPILE=0`` keeps that process from starting (the cache is then
-  filled only by ``python -m gshlab.warm`` or ``GSHLAB_JIT=1`` runs).
+  where the batch would pass SWITCH_SECONDS anyway (:func:`expect`). A cache that is not complete yet is filled by
+  one detached, niced background process (``python -m gshlab.warm``, :func:`start_background`): no command waits
+  for a compile; until it is done, commands run interpreted. ``GSHLAB_BACKGROUND_COMPILE=0`` keeps that process
+  from starting (the cache is then filled only by ``python -m gshlab.warm`` or ``GSHLAB_JIT=1`` runs).
 * ``1``: compiled always; a cold cache is compiled in the foreground, the first time a kernel is needed (one stderr
   line says so, a terminal also gets a running count).
 * ``0``: interpreted always (numba is never imported, nothing is compiled).

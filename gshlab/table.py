@@ -147,7 +147,8 @@ def _elsewhere(rows, a: int, b: int):
 
     def rest() -> str:
         if child:
-            _, status = os.waitpid(child.pop(), 0)
+            _, status = os.waitpid(child[0], 0)
+            child.clear()  # (reaped; a stop signal during the wait leaves it to be killed below)
             if status == 0:
                 out.seek(0)
                 return out.read().decode("utf-8")

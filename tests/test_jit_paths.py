@@ -243,8 +243,8 @@ from gshlab import jit
 n = int(sys.argv[1])
 res = gshlab.sweep("triaxial", model="vw", grid={"p0": [50.0 + 5.0 * k for k in range(n)]}, points=20, jobs=1,
                    numbers=False)
-print(json.dumps({"active": jit.active(), "spent": jit.interpreted_seconds(), "ok": int(res.summary.status.eq("ok").sum()),
-                  "q": res.frame["q"].tolist()}))
+print(json.dumps({"active": jit.active(), "spent": jit.interpreted_seconds(),
+                  "ok": int(res.summary.status.eq("ok").sum()), "q": res.frame["q"].tolist()}))
 """
 
 

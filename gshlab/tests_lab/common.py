@@ -587,10 +587,11 @@ def run_lab(values: dict, path_for, *, command: str, scene: str | None, start_fo
     deadline = None if budget is None else time.monotonic() + budget
     for model, path, start, y0 in cases:
         left = None if deadline is None else max(deadline - time.monotonic(), 1e-9)
+        # the continuous solution where a number is located on it: the test's, or the void-ratio check's crossing
+        keep = numbers is not None and (_NUMBERS.get() or _void_ratio_checked(model) is not None)
         with blaming_given_parameters(values, model):
             res = simulate(model, path, start, integrator=values["integrator"], tol=values["tol"],
-                           max_steps=values["max_steps"], max_seconds=left, y0=y0,
-                           keep_solution=numbers is not None and (_NUMBERS.get() or _void_ratio_checked(model) is not None))
+                           max_steps=values["max_steps"], max_seconds=left, y0=y0, keep_solution=keep)
         if extra is not None:
             res.extra.update(extra(res))
             res.lab_columns = extra
