@@ -99,15 +99,14 @@ def write_columns(fh, columns: dict, float_format: str = "%.10g", lineterminator
 
 
 def _can_fork() -> bool:
-    """A copy of this process can format beside it: fork exists, there is a second core and no other thread (a
+    """A copy of this process can format beside it: Linux (macOS's system libraries run threads Python does not
+    see, which a fork would copy mid-work: multiprocessing spawns there), a second core, no other thread (a
     thread's locks are copied held)."""
+    import sys
     import threading
 
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
-    return hasattr(os, "fork") and cores > 1 and threading.active_count() == 1
+    return (sys.platform.startswith("linux") and len(os.sched_getaffinity(0)) > 1
+            and threading.active_count() == 1)
 
 
 @contextlib.contextmanager
