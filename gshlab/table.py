@@ -83,12 +83,13 @@ def write_columns(fh, columns: dict, float_format: str = "%.10g", lineterminator
         return
     specs = [float_format if c.dtype.kind == "f" else "%d" if c.dtype.kind in "iu" else "%s" for c in cols]
     row = ",".join(specs) + lineterminator
+    lone = len(cols) == 1  # a row of one field: csv quotes an empty one ("")
 
     def rows(a: int, b: int):
         """The text of rows a … b−1, chunk by chunk."""
         for start in range(a, b, CHUNK_ROWS):
             end = min(start + CHUNK_ROWS, b)
-            part = [_texts(c[start:end], spec, lineterminator) for c, spec in zip(cols, specs)]
+            part = [_texts(c[start:end], spec, lineterminator, lone) for c, spec in zip(cols, specs)]
             yield (row * (end - start)) % tuple(itertools.chain.from_iterable(zip(*part)))
 
     half = n // 2 if n >= PARALLEL_ROWS else n
@@ -163,26 +164,31 @@ def _elsewhere(rows, a: int, b: int):
         out.close()
 
 
-def _texts(col: np.ndarray, spec: str, lineterminator: str) -> list:
+def _texts(col: np.ndarray, spec: str, lineterminator: str, lone: bool = False) -> list:
     """A column's values as the row template's ``spec`` takes them: numbers as they are, anything else as its
-    field's text (each distinct value quoted once)."""
+    field's text (each distinct text quoted once; ``lone``: the row's only field, where csv writes an empty one
+    as ``""``)."""
     if spec != "%s":
         return col.tolist()
     values = col.tolist()
-    try:
-        fields = {v: _field(v, lineterminator) for v in set(values)}
-    except TypeError:  # unhashable values: each one on its own
-        return [_field(v, lineterminator) for v in values]
-    return [fields[v] for v in values]
+    kinds = set(map(type, values))
+    # one key per text: strings and bools are their own; anything else its type and str (1, 1.0 and True are one
+    # dict key, and so are 0.0 and -0.0, but their texts differ)
+    keys = values if kinds <= {str} or kinds == {bool} else [(type(v), str(v)) for v in values]
+    fields = {k: _field(v, lineterminator, lone) for k, v in dict(zip(keys, values)).items()}
+    return [fields[k] for k in keys]
 
 
-def _field(v, lineterminator: str) -> str:
+def _field(v, lineterminator: str, lone: bool = False) -> str:
     """One value of an object column as its field: empty where it is missing (None, NaN, pandas' NA)."""
     try:
         missing = v is None or bool(v != v)
     except TypeError:  # pandas.NA: its truth is ambiguous
         missing = True
-    return "" if missing else _quoted([str(v)], lineterminator)
+    except ValueError:  # an array held as a value: not missing
+        missing = False
+    text = "" if missing else _quoted([str(v)], lineterminator)
+    return '""' if lone and not text else text
 
 
 def _quoted(fields: list, lineterminator: str) -> str:

@@ -106,23 +106,30 @@ def _written(df) -> str:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "t.csv"
         write_csv(df, path)
-        return path.read_text()
+        with open(path, encoding="utf-8", newline="") as fh:  # the bytes as they are (a \r stays a \r)
+            return fh.read()
 
 
-_CELLS = st.one_of(st.none(), _FLOATS, _TEXT, st.integers(-5, 5), st.just(float("nan")))
+_ANY_TEXT = st.text(max_size=6)  # any unicode, \r and the separators included
+_CELLS = st.one_of(st.none(), _FLOATS, _ANY_TEXT, st.integers(-5, 5), st.booleans(), st.just(float("nan")))
 
 
 @settings(max_examples=40, deadline=None, derandomize=True, database=None)
 @given(st.integers(0, 5).flatmap(lambda n: st.tuples(
     st.lists(_FLOATS, min_size=n, max_size=n), st.lists(st.integers(0, 2**63), min_size=n, max_size=n),
-    st.lists(st.one_of(st.none(), _TEXT), min_size=n, max_size=n), st.lists(_CELLS, min_size=n, max_size=n),
-    st.lists(st.booleans(), min_size=n, max_size=n))))
-def test_write_csv_writes_a_data_frame_as_pandas_does(columns):
+    st.lists(st.one_of(st.none(), _ANY_TEXT), min_size=n, max_size=n), st.lists(_CELLS, min_size=n, max_size=n),
+    st.lists(st.booleans(), min_size=n, max_size=n))), _ANY_TEXT.filter(bool))
+def test_write_csv_writes_a_data_frame_as_pandas_does(columns, name):
     floats, uints, text, mixed, flags = columns
     df = pd.DataFrame({"x": np.array(floats, dtype=float), "u": np.array(uints, dtype=np.uint64),
                        "s": pd.array(text, dtype="string"), "o": pd.Series(mixed, dtype=object),
-                       "flag": np.array(flags, dtype=bool), 'a "b", c': np.array(floats, dtype=float) / 3.0})
+                       "flag": np.array(flags, dtype=bool), f"{name} ": np.array(floats, dtype=float) / 3.0})
     assert _written(df) == _csv(df)
+    # an object column's 1, 1.0 and True are three texts (one key of a dict); a table of one column writes its
+    # empty fields as "" (csv's lone field): both found by hypothesis
+    odd = pd.DataFrame({"o": pd.Series([1, True, 1.0, 0, False, 0.0, None, ""], dtype=object)})
+    assert _written(odd) == _csv(odd)
+    assert _written(odd.assign(x=1.5)) == _csv(odd.assign(x=1.5))
 
 
 def test_write_csv_writes_long_tables_chunk_by_chunk_as_pandas_does(monkeypatch):
