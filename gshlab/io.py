@@ -162,12 +162,13 @@ def write_csv(df, path) -> None:
 
 def _plain_columns(df) -> bool:
     """Whether a DataFrame's columns are what :func:`gshlab.table.write_columns` writes as pandas does: distinct
-    string names, NumPy or string dtypes."""
+    string names; NumPy numbers, bools and objects, or strings (not dates, durations, categories, ...)."""
     import numpy as np
     import pandas as pd
 
     return (not df.columns.duplicated().any() and all(isinstance(c, str) for c in df.columns)
-            and all(isinstance(t, (np.dtype, pd.StringDtype)) for t in df.dtypes))
+            and all(isinstance(t, pd.StringDtype) or (isinstance(t, np.dtype) and t.kind in "fiubO")
+                    for t in df.dtypes))
 
 
 def _jsonable(x):

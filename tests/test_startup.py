@@ -143,6 +143,8 @@ def test_write_csv_writes_long_tables_chunk_by_chunk_as_pandas_does(monkeypatch)
     assert _written(df.astype({"model": "category"})) == _csv(df)
     twice = pd.concat([df, df["q"]], axis=1)
     assert _written(twice) == _csv(twice)
+    dated = df.assign(when=pd.Timestamp("2026-12-22") + pd.to_timedelta(df["step"], unit="s"))
+    assert _written(dated) == _csv(dated)
 
 
 def _long_frame(n: int = 50):
