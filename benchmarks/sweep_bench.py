@@ -130,8 +130,10 @@ def against(args) -> int:
     here = Path(__file__).resolve().parents[1]
     trees = {"this": here, "against": Path(args.against).resolve()}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--points", str(args.points), "--modes", args.modes,
-           "--json"] + (["--audit"] if args.audit else []) + (["--no-numbers"] if args.no_numbers else []) + (["--jobs", str(args.jobs)] if args.jobs else []) + \
-          (["--batch", str(args.batch)] if args.batch else [])
+           "--json"]
+    cmd += [flag for flag, on in (("--audit", args.audit), ("--no-numbers", args.no_numbers)) if on]
+    for flag, value in (("--jobs", args.jobs), ("--batch", args.batch)):
+        cmd += [flag, str(value)] if value else []
     rates: dict = {}
     cpu_rates: dict = {}  # runs per CPU second of this process (serial mode: less sensitive to a loaded machine)
     hashes: dict = {}

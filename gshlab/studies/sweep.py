@@ -868,13 +868,11 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
 
 
 def _frame_of_packs(frames: list):
-    """The packs' tables (:attr:`Packed.frame`: columns, or DataFrames) as one DataFrame, or None: columns with the
+    """Tables (DataFrames, or :attr:`Packed.frame`'s columns) one after the other as one DataFrame: columns with the
     same names joined array by array, anything else by pandas' concat (the same table either way)."""
     import numpy as np
     import pandas as pd
 
-    if not frames:
-        return None
     if all(isinstance(f, dict) and list(f) == list(frames[0]) for f in frames):
         return pd.DataFrame({c: np.concatenate([f[c] for f in frames]) for c in frames[0]}, copy=False)
     return pd.concat([f if isinstance(f, pd.DataFrame) else pd.DataFrame(f, copy=False) for f in frames],
@@ -900,9 +898,9 @@ def assemble(kind, base, axes, points, packs, envs, info) -> SweepResult:
         tables = [t for t in tables if t is not None and len(t)]
         if not tables:
             return pd.DataFrame(columns=keys + ["point"] + empty_columns)
-        return with_keys(pd.concat(tables, ignore_index=True, sort=False))
+        return with_keys(_frame_of_packs(tables))
 
-    long = joined([_frame_of_packs([p.frame for p in packs if p.frame is not None])], ["model", "status"])
+    long = joined([p.frame for p in packs], ["model", "status"])
     long = long[[c for c in long.columns if c != "status"] + ["status"]]  # status last
     summary = joined([pd.DataFrame(p.summary) for p in packs if p.summary], ["model", "status"])
     err_cols = ["point", "model", "status", "reason", "message"]
