@@ -779,26 +779,26 @@ _NUMBERS = contextvars.ContextVar("gshlab_numbers", default=True)
 
 
 @contextlib.contextmanager
-def audit_disabled():
-    """Skip the post-run estimate of left-out effects (``dropped``, its warnings) inside this block; the simulated
-    curves are the same (sweeps with --no-audit, the optimiser loop of calibrate)."""
-    token = _AUDIT.set(False)
+def _off(switch: contextvars.ContextVar):
+    """``switch`` False inside this block (as it was after)."""
+    token = switch.set(False)
     try:
         yield
     finally:
-        _AUDIT.reset(token)
+        switch.reset(token)
 
 
-@contextlib.contextmanager
+def audit_disabled():
+    """Skip the post-run estimate of left-out effects (``dropped``, its warnings) inside this block; the simulated
+    curves are the same (sweeps with --no-audit, the optimiser loop of calibrate)."""
+    return _off(_AUDIT)
+
+
 def numbers_unneeded():
     """Inside this block no one reads a run's numbers (a sweep without them): runs keep no continuous solution
     but where the void-ratio check locates a crossing on it (the tables and warnings are the same; ~12 % of a vw
     sweep's time goes to keeping them)."""
-    token = _NUMBERS.set(False)
-    try:
-        yield
-    finally:
-        _NUMBERS.reset(token)
+    return _off(_NUMBERS)
 
 
 def audit(res, scene: str | None, auto: bool = True, values: dict | None = None) -> None:
