@@ -411,3 +411,48 @@ def test_the_compiled_evaluation_of_kept_steps_is_their_array_form_bit_for_bit(f
             m.setattr(solution.jit, "active", lambda: False)
             array = pieces(t, derivative)
         assert np.array_equal(compiled, array), (form, derivative, np.max(np.abs(compiled - array)))
+
+
+@pytest.mark.skipif(not jit.active(), reason="the interpreted kernels only (GSHLAB_JIT=0 or no numba)")
+@pytest.mark.parametrize("test,options", [
+    ("triaxial", dict(model="vw,gsh,kolymbas", material="karlsruhe")),
+    ("triaxial", dict(model="vw,vw+igs,gsh", material="karlsruhe", drained=False)),
+    ("triaxial", dict(model="vw", material="toyoura", compression=False, p0=50.0)),
+    ("triaxial", dict(model="gsh,vw", material="karlsruhe", effects="all", axial_strain=0.002)),
+    ("triaxial", dict(model="vw", material="karlsruhe", integrator="rk4")),
+    ("triaxial", dict(model="vw", material="karlsruhe", integrator="sdirk4", drained=False)),
+    ("triaxial", dict(model="vw", material="karlsruhe", integrator="radau5")),
+    ("oedometer", dict(model="vw,gsh", material="karlsruhe", unload_to=100.0)),
+])
+def test_the_compiled_refinements_find_what_the_rounds_find_bit_for_bit(test, options, monkeypatch):
+    """Where the kernels are compiled, a located number's refinement runs in one call (gshlab.engine.locate) instead
+    of round by round through the searches: every headline number and metric is the same to the last bit, and the
+    compiled refinement ran for most of them (the undrained u_pore, the stiff scene's collocation steps, the
+    oedometer's two segments included; a bracket across a segment's end and the void-ratio check's crossing are
+    refined in rounds)."""
+    from gshlab.tests_lab import metrics
+    from gshlab.tests_lab.oedometer import OEDOMETER
+    from gshlab.tests_lab.triaxial import TRIAXIAL
+
+    lab = {"triaxial": TRIAXIAL, "oedometer": OEDOMETER}[test]
+
+    def bits(d):
+        return {k: float(v).hex() if isinstance(v, float) else v for k, v in d.items()}
+
+    def found():  # a fresh run each time: a result keeps the numbers found on it
+        return [(bits(metrics.headline(test, r)), bits(metrics.numbers(test, r)[0]), metrics.numbers(test, r)[1])
+                for r in lab.lab_run(dict(options)).results]
+
+    ran = []
+    refine = metrics.Curve._compiled
+
+    def spy(self, *args, **kwargs):
+        out = refine(self, *args, **kwargs)
+        ran.append(out is not None)
+        return out
+
+    monkeypatch.setattr(metrics.Curve, "_compiled", spy)
+    compiled = found()
+    monkeypatch.setattr(metrics.Curve, "_compiled", lambda self, *args, **kwargs: None)
+    assert compiled == found()
+    assert sum(ran) > 0.5 * len(ran) and len(ran) >= 4 * len(compiled)

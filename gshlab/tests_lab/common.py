@@ -382,6 +382,11 @@ def pore_pressure(res) -> dict:
     return {"u_pore": sig_r[0] - sig_r}
 
 
+#: the columns of pore_pressure that the compiled refinement of a located number makes itself, with the same
+#: operations (gshlab.engine.locate.F_U_PORE)
+pore_pressure.kernel_columns = ("u_pore",)
+
+
 def jsonable_options(values: dict) -> dict:
     """The option values of a run for its metadata (private entries and the parameter table left out)."""
     out = {}

@@ -49,11 +49,13 @@ interpolation between rows.
 """
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 
 import numpy as np
 
+from .. import jit
 from .units import UNITS
 
 SMALL_STRAIN = 1e-5
@@ -95,12 +97,17 @@ class Curve:
     side as one, so that all of them cost one evaluation of the solution a round (vw, compiled kernels: ~55 µs
     whatever its places, ~0.07 µs a place for a column of stress). ``extreme``, ``crossing``, ``peak``, ``turn`` and
     ``value`` run their ``*_search`` alone; a largest or smallest value of a :func:`shared` function is found once.
+    Where the kernels are compiled, a refinement of a function the kernel knows (the axisymmetric columns and a few
+    functions of them, :func:`_on_kernel`) runs in one call of :func:`gshlab.engine.locate.refine` instead of its
+    rounds — the same places, the same operations, the same bits — and asks nothing: a triaxial run's numbers cost
+    ~1 ms instead of ~3.
     """
 
     def __init__(self, rows, result=None):
         self.rows = _numeric(rows)
         self.result = result if result is not None and getattr(result, "solution", None) is not None else None
         self._found, self._busy = {}, set()  # extremes of shared functions found, and being searched for
+        self._pieces: dict = {}  # the compiled refinement's arguments for each piece of steps (_piece_args)
         n = len(next(iter(self.rows.values())))
         if self.result is None:
             self.ts = np.arange(n, dtype=float)
@@ -196,7 +203,7 @@ class Curve:
             t, best = float(self.ts[k]), float(v[k])
             lo, hi = self.ts[max(k - 1, 0)], self.ts[min(k + 1, len(self.ts) - 1)]
             if self.located and hi > lo:
-                x, v = yield from self._through(_largest_steps(lo, hi), fn, lambda v: sign * v)
+                x, v = yield from self._largest(fn, sign, lo, hi)
                 if v > _beyond_roundoff(best):
                     t, best = x, v
             if remember:
@@ -218,8 +225,7 @@ class Curve:
         lo, hi = float(self.ts[k - 1]), float(self.ts[k])
         if not self.located:
             return lo + (hi - lo) * -v[k - 1] / (v[k] - v[k - 1])
-        return (yield from self._through(_root_steps(lo, hi, float(v[k - 1]), float(v[k])), fn,
-                                         lambda v: float(v[0]) - level))
+        return (yield from self._root(fn, level, lo, hi, float(v[k - 1]), float(v[k])))
 
     def peak_search(self, fn):
         """The peak of ``fn`` ≥ 0: its largest value and where it is reached — where it is largest, or on a
@@ -253,10 +259,76 @@ class Curve:
             elif v[i] - v[low] > floor:
                 if not self.located:
                     return float(self.ts[low])
-                x, w = yield from self._through(
-                    _largest_steps(self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)]), fn, lambda v: -v)
+                x, w = yield from self._largest(fn, -1.0, self.ts[low - 1], self.ts[min(low + 1, len(v) - 1)])
                 return x if w > _beyond_roundoff(-v[low]) else float(self.ts[low])
         return None
+
+    def _largest(self, fn, sign: float, a: float, b: float):
+        """(x, sign·fn(x)) where sign·fn is largest on [a, b] (:func:`_largest_steps`), as a search."""
+        found = self._compiled("LARGEST", fn, a, b, sign=sign, tol=_tolerance(a, b, EXTREME_TOL))
+        if found is not None:
+            return float(found[0]), float(found[1])
+        return (yield from self._through(_largest_steps(a, b), fn, lambda v: sign * v))
+
+    def _root(self, fn, level: float, a: float, b: float, fa: float, fb: float):
+        """The first t in [a, b] where fn reaches ``level`` (fn − level = fa < 0 at a, fb ≥ 0 at b;
+        :func:`_root_steps`), as a search."""
+        found = self._compiled("ROOT", fn, a, b, level=level, fa=fa, fb=fb, tol=_tolerance(a, b))
+        if found is not None:
+            return float(found[0])
+        return (yield from self._through(_root_steps(a, b, fa, fb), fn, lambda v: float(v[0]) - level))
+
+    def _compiled(self, task: str, fn, a, b, sign=1.0, level=0.0, fa=0.0, fb=0.0, tol=0.0):
+        """What the compiled refinement ``task`` (:func:`gshlab.engine.locate.refine`) finds in one call — the same as
+        the search round by round, bit for bit — or None where it cannot run: kernels interpreted, fn not a
+        function it knows (:func:`_on_kernel`) or its columns neither the axisymmetric ones nor lab columns it makes
+        (the run's ``lab_columns.kernel_columns``), [a, b] not inside one piece of steps."""
+        mark = getattr(fn, "on_kernel", None) or _COLUMN_KERNEL.get(fn)
+        if mark is None or not jit.active():
+            return None
+        code, ref, reads = mark
+        sources, lab = self.result.column_sources(), getattr(self.result.lab_columns, "kernel_columns", ())
+        if any(sources.get(name) != "axisym" and not (sources.get(name) == "lab" and name in lab) for name in reads):
+            return None
+        args = self._piece_args(a, b)
+        if args is None:
+            return None
+        locate, out = _locate(), np.empty(2)
+        locate.refine(getattr(locate, task), getattr(locate, code), ref, sign, level, float(a), float(b), fa, fb, tol,
+                      *args, out)
+        return out
+
+    def _piece_args(self, a, b):
+        """The arguments of :func:`gshlab.engine.locate.refine` for the piece of steps that holds [a, b] — its
+        steps, the solution's ends, the model and the stress at the start, scratch — made once a piece; None where no
+        one piece of kept steps holds both ends."""
+        sol = self.result.solution
+        which = 0
+        if len(sol.pieces) > 1:  # the piece of each end, as Solution picks it
+            starts = np.array([p.start for p in sol.pieces])
+            ends = np.minimum(np.maximum([a, b], sol.start), sol.end)
+            of_ends = np.clip(np.searchsorted(starts, ends, side="right") - 1, 0, len(starts) - 1)
+            if of_ends[0] != of_ends[1]:
+                return None
+            which = int(of_ends[0])
+        made = self._pieces
+        if which not in made:
+            from ..engine.result import stress_of
+            from ..engine.solution import FORM_COLLOCATION, FORM_HERMITE, FORM_QUADRATIC, StepPieces
+
+            piece, model = sol.pieces[which], self.result.model
+            if not isinstance(piece, StepPieces):
+                made[which] = None
+            else:
+                form = FORM_COLLOCATION if piece.collocation is not None else FORM_HERMITE if piece.fsal \
+                    else FORM_QUADRATIC
+                nodes = np.zeros(6) if piece.collocation is None else np.ascontiguousarray(piece.collocation, float)
+                m, ny = len(_GRID), piece.Q.shape[2]
+                made[which] = (form, piece.t0, piece.h, np.ascontiguousarray(piece.Q), nodes, sol.start, sol.end,
+                               int(model.kernel_id), model.param_array, int(model.flags),
+                               stress_of(model, self.result.y[:1])[0], np.empty(m), np.empty(m),
+                               np.empty(m, dtype=np.int64), np.empty((m, ny)), np.empty((m, 6)), np.empty(m))
+        return made[which]
 
     def _through(self, steps, fn, answer):
         """A search over places (``steps``: yields places, is sent values; :func:`_root_steps`, :func:`_largest_steps`)
@@ -368,7 +440,35 @@ def column(name: str):
         from operator import itemgetter
 
         fn = _COLUMNS[name] = shared(itemgetter(name))
+        if name in _KERNEL_COLUMNS:
+            _COLUMN_KERNEL[fn] = (_KERNEL_COLUMNS[name], 0.0, (name,))
     return fn
+
+
+@functools.lru_cache(maxsize=None)
+def _locate():
+    """gshlab.engine.locate (imported when a curve is first refined compiled)."""
+    from ..engine import locate
+
+    return locate
+
+
+#: the columns whose values the compiled refinement makes (:mod:`gshlab.engine.locate`: its function codes; a lab
+#: column such as u_pore only where the run's lab columns say the kernel makes it), and the mark of each
+#: :func:`column` of them
+_KERNEL_COLUMNS = {"q": "F_Q", "p": "F_P", "eta": "F_ETA", "sig_a": "F_SIG_A", "u_pore": "F_U_PORE"}
+_COLUMN_KERNEL: dict = {}
+
+
+def _on_kernel(code: str, reads: tuple = (), ref: float = 0.0):
+    """Mark a function of the columns as the one the compiled refinement evaluates as ``code`` (a function code of
+    :mod:`gshlab.engine.locate`, with ``ref``), reading the columns ``reads``: its numbers are then refined in one
+    compiled call (:meth:`Curve._compiled`), to the same bits."""
+    def mark(fn):
+        fn.on_kernel = (code, float(ref), tuple(reads))
+        return fn
+
+    return mark
 
 
 #: a crossing is located to this fraction of its bracket (two sample intervals at most: a step's half)
@@ -378,10 +478,13 @@ LOCATE_TOL = 1e-12
 EXTREME_TOL = 1e-9
 
 
+_EPS = float(np.finfo(float).eps)  # the spacing of floats at 1
+
+
 def _tolerance(a: float, b: float, rel: float = LOCATE_TOL) -> float:
     """``rel`` of the bracket [a, b], but no finer than a few float spacings at its ends: a bracket of 1e-4 at
     t ≈ 1 cannot shrink to 1e-16 (a search that waited for it would never end)."""
-    return max(rel * (b - a), 4.0 * np.finfo(float).eps * max(abs(a), abs(b)))
+    return max(rel * (b - a), 4.0 * _EPS * max(abs(a), abs(b)))
 
 
 def _root(f, a: float, b: float, fa: float, fb: float) -> float:
@@ -433,7 +536,7 @@ def _beyond_roundoff(v: float) -> float:
     """A value that a refined extremum must pass to replace the sample ``v``: a few ulps above it. The solution's
     value next to a sample differs from it by round-off where the curve is flat or the sample is the curve's end (a
     curve still rising at its end would otherwise have its peak an ulp before it)."""
-    return v + 4.0 * np.finfo(float).eps * abs(v)
+    return v + 4.0 * _EPS * abs(v)
 
 
 #: places across a bracket evaluated at once (one evaluation of the solution for all of them) by :func:`_largest`,
@@ -522,6 +625,7 @@ def stress_ratio(g) -> np.ndarray:
 
 
 @shared
+@_on_kernel("F_ABS_RATIO", ("q", "p"))
 def _abs_ratio(s):
     return np.abs(stress_ratio(s))
 
@@ -544,7 +648,13 @@ def _secant(c: Curve, strain: str, stress: str, at: float):
     x = np.abs(c.rows[strain])
     if not (x.max() >= at and (c.located or np.any((x > 0) & (x <= at)))):
         return None
-    t = yield from c.crossing_search(lambda s: np.abs(s[strain]), at)
+
+    def size(s):
+        return np.abs(s[strain])
+
+    if strain == "eps_a":
+        _on_kernel("F_ABS_EPS_A", ("eps_a",))(size)
+    t = yield from c.crossing_search(size, at)
     return abs((yield from c.value_search(column(stress), t)) - float(c.rows[stress][0])) / at
 
 
@@ -564,6 +674,7 @@ def triaxial_search(c: Curve):
         pk = yield from c.peak_search(_abs_ratio)
         return pk, (yield from c.at_search(pk["t"]))
 
+    @_on_kernel("F_ABS_DQ", ("q",), q0)
     def dq(s):
         return np.abs(s["q"] - q0)
 
@@ -588,6 +699,7 @@ def triaxial_search(c: Curve):
         da = np.abs(rates[:, 0])
         ok = da > 0
         if ok.any() and c.located:  # the largest dilatancy located between the samples too
+            @_on_kernel("F_DILATANCY")
             def dilatancy(s, _c=c):
                 d = _c.result.solution(s["time"], derivative=True)
                 return -d[:, :3].sum(axis=1) / np.maximum(np.abs(d[:, 0]), 1e-300)
