@@ -55,7 +55,7 @@ OWN_OPTIONS = {o.name: o for o in (
            flag="--audit/--no-audit"),
     Option("numbers", "bool", True, "the headline numbers of every point and model in the summary, located on each "
            "run's solution as a single run's; off, the summary keeps status, cost and warnings (the tables are the "
-           "same, the sweep about five times faster)", flag="--numbers/--no-numbers"),
+           "same, the sweep about twice as fast)", flag="--numbers/--no-numbers"),
 )}
 TASKS_PER_WORKER = 4  # automatic batches aim at this many tasks per worker (load balance vs overhead)
 STATUS_OK, STATUS_LIMIT, STATUS_FAILED, STATUS_ERROR = "ok", "limit", "failed", "error"
@@ -973,7 +973,7 @@ def sweep(test: str, grid: dict | list | None = None, random: dict | list | None
     options as in ``gshlab.triaxial(...)`` (``model=``, ``material=``, ``drained=``, ``params={...}``, ...).
     ``jobs=1`` (the default here) runs in this process, ``jobs=N`` in N local processes, ``scheduler=`` on Dask.
     ``audit=False`` skips the lab's post-run estimate of left-out effects (its warnings); the curves are the same.
-    ``numbers=False`` leaves the headline numbers out of the summary (about five times faster; the tables are the
+    ``numbers=False`` leaves the headline numbers out of the summary (about twice as fast; the tables are the
     same).
     """
     _test(test)
