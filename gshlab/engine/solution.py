@@ -55,14 +55,18 @@ class StepPieces:
     def _index(self, t):
         return np.minimum(np.maximum(np.searchsorted(self.t0, t, side="right") - 1, 0), len(self.t0) - 1)
 
+    def kernel_arrays(self) -> tuple:
+        """(form, t0, h, Q, nodes): these steps as :func:`pieces_at` takes them."""
+        form = FORM_COLLOCATION if self.collocation is not None else FORM_HERMITE if self.fsal else FORM_QUADRATIC
+        nodes = _NO_NODES if self.collocation is None else np.ascontiguousarray(self.collocation, dtype=float)
+        return form, self.t0, self.h, np.ascontiguousarray(self.Q), nodes
+
     def __call__(self, t: np.ndarray, derivative: bool = False) -> np.ndarray:
         k = self._index(t)
         if jit.active():  # compiled: one loop (the same operations as the array form below)
-            form = FORM_COLLOCATION if self.collocation is not None else FORM_HERMITE if self.fsal else FORM_QUADRATIC
+            form, t0, h, Q, nodes = self.kernel_arrays()
             out = np.empty((len(t), self.Q.shape[2]))
-            pieces_at(form, derivative, self.t0, self.h, np.ascontiguousarray(self.Q),
-                      _NO_NODES if self.collocation is None else np.ascontiguousarray(self.collocation, dtype=float),
-                      np.ascontiguousarray(t, dtype=float), k, out)
+            pieces_at(form, derivative, t0, h, Q, nodes, np.ascontiguousarray(t, dtype=float), k, out)
             return out
         h = self.h[k]
         th = ((t - self.t0[k]) / h)[:, None]

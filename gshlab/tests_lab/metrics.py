@@ -314,17 +314,14 @@ class Curve:
         made = self._pieces
         if which not in made:
             from ..engine.result import stress_of
-            from ..engine.solution import FORM_COLLOCATION, FORM_HERMITE, FORM_QUADRATIC, StepPieces
+            from ..engine.solution import StepPieces
 
             piece, model = sol.pieces[which], self.result.model
             if not isinstance(piece, StepPieces):
                 made[which] = None
             else:
-                form = FORM_COLLOCATION if piece.collocation is not None else FORM_HERMITE if piece.fsal \
-                    else FORM_QUADRATIC
-                nodes = np.zeros(6) if piece.collocation is None else np.ascontiguousarray(piece.collocation, float)
                 m, ny = len(_GRID), piece.Q.shape[2]
-                made[which] = (form, piece.t0, piece.h, np.ascontiguousarray(piece.Q), nodes, sol.start, sol.end,
+                made[which] = (*piece.kernel_arrays(), sol.start, sol.end,
                                int(model.kernel_id), model.param_array, int(model.flags),
                                stress_of(model, self.result.y[:1])[0], np.empty(m), np.empty(m),
                                np.empty(m, dtype=np.int64), np.empty((m, ny)), np.empty((m, 6)), np.empty(m))
