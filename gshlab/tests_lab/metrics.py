@@ -283,7 +283,7 @@ class Curve:
         the search round by round, bit for bit — or None where it cannot run: kernels interpreted, fn not a
         function it knows (:func:`_on_kernel`) or its columns neither the axisymmetric ones nor lab columns it makes
         (the run's ``lab_columns.kernel_columns``), [a, b] not inside one piece of steps."""
-        mark = getattr(fn, "on_kernel", None) or _COLUMN_KERNEL.get(fn)
+        mark = getattr(fn, "on_kernel", None)
         if mark is None or not jit.active():
             return None
         code, ref, reads = mark
@@ -313,7 +313,6 @@ class Curve:
             which = int(of_ends[0])
         made = self._pieces
         if which not in made:
-            from ..engine.result import stress_of
             from ..engine.solution import StepPieces
 
             piece, model = sol.pieces[which], self.result.model
@@ -323,7 +322,7 @@ class Curve:
                 m, ny = len(_GRID), piece.Q.shape[2]
                 made[which] = (*piece.kernel_arrays(), sol.start, sol.end,
                                int(model.kernel_id), model.param_array, int(model.flags),
-                               stress_of(model, self.result.y[:1])[0], np.empty(m), np.empty(m),
+                               self.result.stress[0], np.empty(m), np.empty(m),
                                np.empty(m, dtype=np.int64), np.empty((m, ny)), np.empty((m, 6)), np.empty(m))
         return made[which]
 
@@ -434,11 +433,12 @@ def column(name: str):
     """The shared function of the columns that reads the column ``name`` (the same object each time)."""
     fn = _COLUMNS.get(name)
     if fn is None:
-        from operator import itemgetter
+        def fn(s):
+            return s[name]
 
-        fn = _COLUMNS[name] = shared(itemgetter(name))
+        fn = _COLUMNS[name] = shared(fn)
         if name in _KERNEL_COLUMNS:
-            _COLUMN_KERNEL[fn] = (_KERNEL_COLUMNS[name], 0.0, (name,))
+            _on_kernel(_KERNEL_COLUMNS[name], (name,))(fn)
     return fn
 
 
@@ -451,10 +451,8 @@ def _locate():
 
 
 #: the columns whose values the compiled refinement makes (:mod:`gshlab.engine.locate`: its function codes; a lab
-#: column such as u_pore only where the run's lab columns say the kernel makes it), and the mark of each
-#: :func:`column` of them
+#: column such as u_pore only where the run's lab columns say the kernel makes it)
 _KERNEL_COLUMNS = {"q": "F_Q", "p": "F_P", "eta": "F_ETA", "sig_a": "F_SIG_A", "u_pore": "F_U_PORE"}
-_COLUMN_KERNEL: dict = {}
 
 
 def _on_kernel(code: str, reads: tuple = (), ref: float = 0.0):
