@@ -20,18 +20,49 @@ from .solution import pieces_at
 
 #: the functions of the columns a refinement evaluates: q, p, η = q/p (0 where p = 0), σ_a, |η| where p > 0 (else
 #: 0), |q − ref|, |ε_a|, the dilatancy −dε_v/|dε_a| of the solution's derivative (|dε_a| at least 1e-300) and the
-#: undrained triaxial's u_pore = σ_r(start) − σ_r (:func:`gshlab.tests_lab.common.pore_pressure`)
-F_Q, F_P, F_ETA, F_SIG_A, F_ABS_RATIO, F_ABS_DQ, F_ABS_EPS_A, F_DILATANCY, F_U_PORE = range(9)
+#: undrained triaxial's u_pore = σ_r(start) − σ_r (:func:`gshlab.tests_lab.common.pore_pressure`); ε_a and ε_v
+F_Q, F_P, F_ETA, F_SIG_A, F_ABS_RATIO, F_ABS_DQ, F_ABS_EPS_A, F_DILATANCY, F_U_PORE, F_EPS_A, F_EPS_V = range(11)
 #: what a refinement does: the place of the largest value of sign·f, or the root of f − level
 LARGEST, ROOT = 0, 1
 
 
 @kernel(counted=False)
-def column_values(what, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, n, tc, k, Y, S, v):
-    """v[i] = the column function ``what`` at the places x[i], i < n, on the kept steps (t0, h, Q, nodes; ``form``
-    of :func:`pieces_at`) of the piece that holds them, clipped to the solution's [start, end] as
-    :class:`gshlab.engine.solution.Solution` clips, with the model (mid, par, flags) for the stress (s0: the stress
-    at the run's start); tc, k, Y, S: scratch (clipped places, steps, states, stresses)."""
+def column(what, ref, Y, S, s0, i):
+    """The column function ``what`` of the row i: Y the states (for F_DILATANCY their derivative), S their stresses
+    (not read by F_ABS_EPS_A, F_EPS_A, F_EPS_V and F_DILATANCY), s0 the stress at the run's start."""
+    if what == F_DILATANCY:
+        d0 = abs(Y[i, 0])
+        return -(Y[i, 0] + Y[i, 1] + Y[i, 2]) / (d0 if d0 >= 1e-300 or d0 != d0 else 1e-300)
+    if what == F_ABS_EPS_A:
+        return abs(Y[i, 0])
+    if what == F_EPS_A:
+        return Y[i, 0]
+    if what == F_EPS_V:
+        return Y[i, 0] + Y[i, 1] + Y[i, 2]
+    sig_a = S[i, 0]
+    q = sig_a - 0.5 * (S[i, 1] + S[i, 2])
+    p = (S[i, 0] + S[i, 1] + S[i, 2]) / 3.0
+    if what == F_Q:
+        return q
+    if what == F_P:
+        return p
+    if what == F_ETA:
+        return q / p if abs(p) > 0.0 else 0.0
+    if what == F_SIG_A:
+        return sig_a
+    if what == F_ABS_RATIO:
+        return abs(q / p) if p > 0.0 else 0.0
+    if what == F_ABS_DQ:
+        return abs(q - ref)
+    return 0.5 * (s0[1] + s0[2]) - 0.5 * (S[i, 1] + S[i, 2])  # F_U_PORE
+
+
+@kernel(counted=False)
+def states(derivative, stress, form, t0, h, Q, nodes, start, end, mid, par, flags, x, n, tc, k, Y, S):
+    """Y[i] = the state at the places x[i], i < n (``derivative``: its rate), on the kept steps (t0, h, Q, nodes;
+    ``form`` of :func:`pieces_at`) of the piece that holds them, clipped to the solution's [start, end] as
+    :class:`gshlab.engine.solution.Solution` clips; ``stress``: S[i] its stress, of the model (mid, par, flags);
+    tc, k: scratch (clipped places, steps)."""
     last = t0.size - 1
     for i in range(n):
         t = x[i]
@@ -42,36 +73,20 @@ def column_values(what, ref, form, t0, h, Q, nodes, start, end, mid, par, flags,
         tc[i] = t
         j = np.searchsorted(t0, t, side="right") - 1
         k[i] = 0 if j < 0 else last if j > last else j
-    derivative = what == F_DILATANCY
     pieces_at(form, derivative, t0, h, Q, nodes, tc[:n], k[:n], Y[:n])
-    if derivative:
-        for i in range(n):
-            d0 = abs(Y[i, 0])
-            v[i] = -(Y[i, 0] + Y[i, 1] + Y[i, 2]) / (d0 if d0 >= 1e-300 or d0 != d0 else 1e-300)
-        return
-    if what == F_ABS_EPS_A:
-        for i in range(n):
-            v[i] = abs(Y[i, 0])
-        return
-    stress_rows(mid, par, flags, Y[:n], S[:n])
+    if stress:
+        stress_rows(mid, par, flags, Y[:n], S[:n])
+
+
+@kernel(counted=False)
+def column_values(what, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, n, tc, k, Y, S, v):
+    """v[i] = the column function ``what`` (:func:`column`) at the places x[i], i < n (:func:`states`; the other
+    arguments are its own)."""
+    derivative = what == F_DILATANCY
+    stress = not (derivative or what == F_ABS_EPS_A or what == F_EPS_A or what == F_EPS_V)
+    states(derivative, stress, form, t0, h, Q, nodes, start, end, mid, par, flags, x, n, tc, k, Y, S)
     for i in range(n):
-        sig_a = S[i, 0]
-        q = sig_a - 0.5 * (S[i, 1] + S[i, 2])
-        p = (S[i, 0] + S[i, 1] + S[i, 2]) / 3.0
-        if what == F_Q:
-            v[i] = q
-        elif what == F_P:
-            v[i] = p
-        elif what == F_ETA:
-            v[i] = q / p if abs(p) > 0.0 else 0.0
-        elif what == F_SIG_A:
-            v[i] = sig_a
-        elif what == F_ABS_RATIO:
-            v[i] = abs(q / p) if p > 0.0 else 0.0
-        elif what == F_ABS_DQ:
-            v[i] = abs(q - ref)
-        else:  # F_U_PORE
-            v[i] = 0.5 * (s0[1] + s0[2]) - 0.5 * (S[i, 1] + S[i, 2])
+        v[i] = column(what, ref, Y, S, s0, i)
 
 
 @kernel(counted=False)
@@ -144,3 +159,223 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, form, t0, h, Q, node
                 fb *= 0.5
             side = -1
     out[0] = b
+
+
+# ---------------------------------------------------------------------------------------------- a triaxial run's numbers
+_EPS = float(np.finfo(float).eps)
+#: the located numbers of a triaxial run in :func:`triaxial`'s ``out`` (NaN where a number has no value): DONE 1 where
+#: the kernel found them all (0: a case it leaves to the searches in Python), the largest q, ε_a there, the smallest
+#: q, the largest η; the peak of |η| (value, place, 1 on a plateau, 1 rising to the end) and q, p, ε_a, ε_v there;
+#: E50; the secant modulus at SMALL_STRAIN; the undrained smallest p, largest u_pore, 1 where the phase
+#: transformation was found and q, p, ε_a there; the drained 1 where ε_a moved, largest and last dilatancy
+(T_DONE, T_Q_MAX, T_EPS_A_AT_Q_MAX, T_Q_MIN, T_ETA_MAX, T_PEAK, T_PEAK_T, T_PLATEAU, T_RISING, T_PEAK_Q, T_PEAK_P,
+ T_PEAK_EPS_A, T_PEAK_EPS_V, T_E50, T_E_SEC, T_P_MIN, T_U_PORE_MAX, T_PT, T_PT_Q, T_PT_P, T_PT_EPS_A, T_DILATANCY,
+ T_DILATANCY_MAX, T_DILATANCY_END, T_SIZE) = range(25)
+#: the columns of the samples (:func:`triaxial`'s V: one per function code)
+N_COLUMNS = 11
+
+
+@kernel(counted=False)
+def _tolerance(a, b, rel):
+    """``_tolerance`` of gshlab.tests_lab.metrics: rel of [a, b], no finer than four float spacings at its ends."""
+    t = rel * (b - a)
+    m = abs(b) if abs(b) > abs(a) else abs(a)
+    u = 4.0 * _EPS * m
+    return u if u > t else t
+
+
+@kernel(counted=False)
+def _first_largest(V, f, sign, n):
+    """np.argmax of sign·V[:n, f]: the first largest, or the first NaN."""
+    j = 0
+    best = sign * V[0, f]
+    if best == best:
+        for i in range(1, n):
+            w = sign * V[i, f]
+            if w != w:
+                return i
+            if w > best:
+                j = i
+                best = w
+    return j
+
+
+@kernel(counted=False)
+def _extreme(f, ref, sign, ts, V, tol, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
+             r):
+    """(r[0], r[1]) = (t, f there) where sign·f is largest: the largest sample (at the places ts, values V[:, f]),
+    refined between its neighbours and kept where it passes the sample by more than round-off (``extreme_search``)."""
+    n = ts.size
+    j = _first_largest(V, f, sign, n)
+    t = ts[j]
+    best = sign * V[j, f]
+    lo = ts[j - 1 if j > 0 else 0]
+    hi = ts[j + 1 if j + 1 < n else n - 1]
+    if hi > lo:
+        refine(LARGEST, f, ref, sign, 0.0, lo, hi, 0.0, 0.0, _tolerance(lo, hi, tol), form, t0, h, Q, nodes, start,
+               end, mid, par, flags, s0, x, tc, k, Y, S, v, r)
+        if r[1] > best + 4.0 * _EPS * abs(best):
+            t = r[0]
+            best = r[1]
+    r[0] = t
+    r[1] = sign * best
+
+
+@kernel(counted=False)
+def _crossing(f, ref, level, ts, V, tol, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
+              r):
+    """r[0] = the first t where f reaches ``level`` from below, bracketed by the samples and refined
+    (``crossing_search``), with r[1] = 1; r[1] = 0 where no sample reaches it."""
+    for i in range(ts.size):
+        if V[i, f] - level >= 0.0:
+            if i == 0:
+                r[0] = ts[0]
+            else:
+                lo = ts[i - 1]
+                hi = ts[i]
+                refine(ROOT, f, ref, 1.0, level, lo, hi, V[i - 1, f] - level, V[i, f] - level,
+                       _tolerance(lo, hi, tol), form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
+                       S, v, r)
+            r[1] = 1.0
+            return
+    r[1] = 0.0
+
+
+@kernel(counted=False)
+def _value(f, ref, t, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v):
+    """The column function f at the place t."""
+    x[0] = t
+    column_values(f, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, 1, tc, k, Y, S, v)
+    return v[0]
+
+
+@kernel(counted=False)
+def triaxial(ts, q0, floor, small, undrained, tols, Ys, Ds, Ss, V, tcs, ks, form, t0, h, Q, nodes, start, end, mid,
+             par, flags, s0, x, tc, k, Y, S, v, r, out):
+    """The located numbers of a triaxial run on one piece of kept steps, in ``out`` (the T_* places): the searches
+    of gshlab.tests_lab.metrics (``headline``'s and ``triaxial_search``'s) on the samples at the places ts, refined
+    by :func:`refine` — the same samples, brackets and refinements, so the same numbers bit for bit. q0: q at the
+    start; floor: the turn of p that counts (``turn_search``); small: the secant modulus' strain (0: the rows do not
+    resolve it); tols: EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN; Ys, Ds, Ss, V, tcs, ks: scratch for the
+    samples' states, rates, stresses, column values (N_COLUMNS), places and steps; r: scratch (2); the rest is
+    :func:`refine`'s."""
+    n = ts.size
+    ext, loc, plateau_rel, span = tols[0], tols[1], tols[2], tols[3]
+    states(False, True, form, t0, h, Q, nodes, start, end, mid, par, flags, ts, n, tcs, ks, Ys, Ss)
+    states(True, False, form, t0, h, Q, nodes, start, end, mid, par, flags, ts, n, tcs, ks, Ds, Ss)
+    for i in range(n):
+        for f in range(N_COLUMNS):
+            V[i, f] = column(f, q0, Ds if f == F_DILATANCY else Ys, Ss, s0, i)
+    for j in range(T_SIZE):
+        out[j] = np.nan
+    out[T_DONE] = 0.0
+    # the headline's: the largest q and ε_a there, the smallest q, the largest η
+    _extreme(F_Q, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v, r)
+    out[T_Q_MAX] = r[1]
+    out[T_EPS_A_AT_Q_MAX] = _value(F_EPS_A, 0.0, r[0], form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x,
+                                   tc, k, Y, S, v)
+    _extreme(F_Q, 0.0, -1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
+             r)
+    out[T_Q_MIN] = r[1]
+    _extreme(F_ETA, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
+             r)
+    out[T_ETA_MAX] = r[1]
+    # the peak of |η| (``peak_search``): its largest value, or where a plateau to the end begins
+    _extreme(F_ABS_RATIO, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
+             S, v, r)
+    t_max = r[0]
+    v_max = r[1]
+    t_peak = t_max
+    plateau = False
+    if v_max > 0.0:
+        band = v_max * (1.0 - plateau_rel)
+        _crossing(F_ABS_RATIO, 0.0, band, ts, V, loc, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
+                  k, Y, S, v, r)
+        if r[1] > 0.0 and ts[n - 1] - r[0] >= span * (ts[n - 1] - ts[0]):
+            plateau = True
+            for i in range(n):
+                if ts[i] > r[0] and not V[i, F_ABS_RATIO] >= band:
+                    plateau = False
+                    break
+            if plateau:
+                t_peak = r[0]
+    out[T_PEAK] = v_max
+    out[T_PEAK_T] = t_peak
+    out[T_PLATEAU] = 1.0 if plateau else 0.0
+    out[T_RISING] = 1.0 if not plateau and t_max >= ts[n - 1] else 0.0
+    out[T_PEAK_Q] = _value(F_Q, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v)
+    out[T_PEAK_P] = _value(F_P, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v)
+    out[T_PEAK_EPS_A] = _value(F_EPS_A, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k,
+                               Y, S, v)
+    out[T_PEAK_EPS_V] = _value(F_EPS_V, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k,
+                               Y, S, v)
+    # E50: half the largest change of q over the axial strain where q has changed by half of it
+    _extreme(F_ABS_DQ, q0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S,
+             v, r)
+    dq_max = r[1]
+    if dq_max > 0.0:
+        _crossing(F_ABS_DQ, q0, 0.5 * dq_max, ts, V, loc, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x,
+                  tc, k, Y, S, v, r)
+        if r[1] == 0.0:
+            return
+        strain = abs(_value(F_EPS_A, 0.0, r[0], form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
+                            S, v))
+        if strain > 0.0:
+            out[T_E50] = 0.5 * dq_max / strain
+    # the secant modulus where |ε_a| first reaches ``small``
+    if small > 0.0:
+        _crossing(F_ABS_EPS_A, 0.0, small, ts, V, loc, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
+                  k, Y, S, v, r)
+        if r[1] == 0.0:
+            return
+        out[T_E_SEC] = abs(_value(F_Q, 0.0, r[0], form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
+                                  S, v) - q0) / small
+    if undrained:
+        _extreme(F_P, 0.0, -1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S,
+                 v, r)
+        out[T_P_MIN] = r[1]
+        _extreme(F_U_PORE, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
+                 S, v, r)
+        out[T_U_PORE_MAX] = r[1]
+        # the phase transformation (``turn_search`` of p): the first minimum after a fall that p rises from
+        out[T_PT] = 0.0
+        top = 0
+        low = -1
+        for i in range(1, n):
+            p = V[i, F_P]
+            if low < 0:
+                if p > V[top, F_P]:
+                    top = i
+                elif V[top, F_P] - p > floor:
+                    low = i
+            elif p < V[low, F_P]:
+                low = i
+            elif p - V[low, F_P] > floor:
+                a = ts[low - 1]
+                b = ts[low + 1 if low + 1 < n else n - 1]
+                refine(LARGEST, F_P, 0.0, -1.0, 0.0, a, b, 0.0, 0.0, _tolerance(a, b, ext), form, t0, h, Q, nodes,
+                       start, end, mid, par, flags, s0, x, tc, k, Y, S, v, r)
+                w = -V[low, F_P]
+                t_pt = r[0] if r[1] > w + 4.0 * _EPS * abs(w) else ts[low]
+                out[T_PT] = 1.0
+                out[T_PT_Q] = _value(F_Q, 0.0, t_pt, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
+                                     k, Y, S, v)
+                out[T_PT_P] = _value(F_P, 0.0, t_pt, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
+                                     k, Y, S, v)
+                out[T_PT_EPS_A] = _value(F_EPS_A, 0.0, t_pt, form, t0, h, Q, nodes, start, end, mid, par, flags, s0,
+                                         x, tc, k, Y, S, v)
+                break
+    else:
+        # the dilatancy −dε_v/|dε_a| where ε_a moves: its largest value and its last sample's
+        last = -1
+        for i in range(n):
+            if abs(Ds[i, 0]) > 0.0:
+                last = i
+        out[T_DILATANCY] = 0.0
+        if last >= 0:
+            _extreme(F_DILATANCY, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
+                     k, Y, S, v, r)
+            out[T_DILATANCY] = 1.0
+            out[T_DILATANCY_MAX] = r[1]
+            out[T_DILATANCY_END] = -(Ds[last, 0] + Ds[last, 1] + Ds[last, 2]) / abs(Ds[last, 0])
+    out[T_DONE] = 1.0

@@ -113,9 +113,7 @@ class Curve:
             self.ts = np.arange(n, dtype=float)
             self.s = self.rows
         else:
-            knots = self.result.solution.knots()
-            frac = np.arange(SAMPLES_PER_STEP) / SAMPLES_PER_STEP
-            self.ts = np.append((knots[:-1, None] + np.diff(knots)[:, None] * frac).ravel(), knots[-1])
+            self.ts = _sample_places(self.result.solution)
             self.s = self.at(self.ts)
 
     @classmethod
@@ -313,17 +311,7 @@ class Curve:
             which = int(of_ends[0])
         made = self._pieces
         if which not in made:
-            from ..engine.solution import StepPieces
-
-            piece, model = sol.pieces[which], self.result.model
-            if not isinstance(piece, StepPieces):
-                made[which] = None
-            else:
-                m, ny = len(_GRID), piece.Q.shape[2]
-                made[which] = (*piece.kernel_arrays(), sol.start, sol.end,
-                               int(model.kernel_id), model.param_array, int(model.flags),
-                               self.result.stress[0], np.empty(m), np.empty(m),
-                               np.empty(m, dtype=np.int64), np.empty((m, ny)), np.empty((m, 6)), np.empty(m))
+            made[which] = _piece_arguments(self.result, which)
         return made[which]
 
     def _through(self, steps, fn, answer):
@@ -356,7 +344,7 @@ class Curve:
     def floor(self) -> float:
         """The smallest relative change a turn of the curve must make to count: the run's target accuracy on its
         solution (changes below it are the integration's, not the model's), 1e-9 on rows."""
-        return max(float(self.result.tol), 1e-9) if self.located else 1e-9
+        return _floor(self.result)
 
     def strain_rates(self):
         """(places, strain rates (n, 6)) to read slopes from: on a solution its derivative at the samples; on rows
@@ -366,6 +354,34 @@ class Curve:
         eps = np.column_stack([self.rows[f"eps_{i}"] for i in ("11", "22", "33")]) if "eps_11" in self.rows else \
             np.column_stack([self.rows["eps_a"], self.rows["eps_r"], self.rows["eps_r"]])
         return self.ts[1:], np.diff(eps, axis=0)
+
+
+def _floor(result) -> float:
+    """:attr:`Curve.floor` of a run's result (None: a curve of rows)."""
+    return max(float(result.tol), 1e-9) if result is not None else 1e-9
+
+
+def _sample_places(solution) -> np.ndarray:
+    """Where a located curve samples the solution: SAMPLES_PER_STEP evenly spaced places in every step, and its end."""
+    knots = solution.knots()
+    frac = np.arange(SAMPLES_PER_STEP) / SAMPLES_PER_STEP
+    return np.append((knots[:-1, None] + np.diff(knots)[:, None] * frac).ravel(), knots[-1])
+
+
+def _piece_arguments(result, which: int):
+    """The arguments of :func:`gshlab.engine.locate.refine` for the piece ``which`` of the run's solution — its
+    steps, the solution's ends, the model and the stress at the start, scratch — or None where it is not a piece of
+    kept steps."""
+    from ..engine.solution import StepPieces
+
+    sol, model = result.solution, result.model
+    piece = sol.pieces[which]
+    if not isinstance(piece, StepPieces):
+        return None
+    m, ny = len(_GRID), piece.Q.shape[2]
+    return (*piece.kernel_arrays(), sol.start, sol.end, int(model.kernel_id), model.param_array, int(model.flags),
+            result.stress[0], np.empty(m), np.empty(m), np.empty(m, dtype=np.int64), np.empty((m, ny)),
+            np.empty((m, 6)), np.empty(m))
 
 
 class _Rows(Mapping):
@@ -577,33 +593,40 @@ def headline(test: str, g) -> dict:
                 "response_max": float(r.max()), "alpha_at_max": float(a[r.argmax()]),
                 "dp_min": float(g["dp"].min()), "dp_max": float(g["dp"].max()),
                 "dq_min": float(g["dq"].min()), "dq_max": float(g["dq"].max())}
-    c = Curve.of(g)
-    rows = c.rows
-    q = column("q")
+    fast = _triaxial_on_kernel(g) if test == "triaxial" else None
+    if fast is not None:
+        rows, located, nums = fast
+        (q_max, eps_a_at), q_min, eta_max, u_max = located
+        nums = [nums]
+    else:
+        c = Curve.of(g)
+        rows = c.rows
+        q = column("q")
 
-    def largest_q():
-        t, v = yield from c.extreme_search(q)
-        return v, (yield from c.value_search(column("eps_a"), t))
+        def largest_q():
+            t, v = yield from c.extreme_search(q)
+            return v, (yield from c.value_search(column("eps_a"), t))
 
-    own = [largest_q(), c.extreme_search(q, -1.0), c.extreme_search(column("eta"))]
-    if "u_pore" in rows:
-        own.append(c.extreme_search(column("u_pore")))
-    given = g if hasattr(g, "columns_at") else c
-    nums = [numbers_search(test, given)] if test in NUMBERS else []
-    found = c.run(together(*own, *nums))
-    (q_max, eps_a_at), q_min, eta_max = found[:3]
+        own = [largest_q(), c.extreme_search(q, -1.0), c.extreme_search(column("eta"))]
+        if "u_pore" in rows:
+            own.append(c.extreme_search(column("u_pore")))
+        given = g if hasattr(g, "columns_at") else c
+        nums = [numbers_search(test, given)] if test in NUMBERS else []
+        found = c.run(together(*own, *nums))
+        (q_max, eps_a_at), (_, q_min), (_, eta_max) = found[:3]
+        u_max = found[3][1] if "u_pore" in rows else None
     row = {"rows": len(rows["q"]), "eps_a_end": float(rows["eps_a"][-1]), "q_max": q_max, "eps_a_at_q_max": eps_a_at,
-           "q_min": q_min[1], "q_end": float(rows["q"][-1]), "p_end": float(rows["p"][-1]),
-           "eps_v_end": float(rows["eps_v"][-1]), "e_end": float(rows["e"][-1]), "eta_max": eta_max[1]}
+           "q_min": q_min, "q_end": float(rows["q"][-1]), "p_end": float(rows["p"][-1]),
+           "eps_v_end": float(rows["eps_v"][-1]), "e_end": float(rows["e"][-1]), "eta_max": eta_max}
     if "u_pore" in rows:
         row["u_pore_end"] = float(rows["u_pore"][-1])
-        row["u_pore_max"] = found[3][1]
+        row["u_pore_max"] = u_max
     if "K0" in rows:
         row["K0_end"] = float(rows["K0"][-1])
     if "cycle" in rows:
         row["cycles_done"] = int(rows["cycle"][-1])
     if nums:
-        row.update(found[-1][0])
+        row.update((nums[0] if fast is not None else found[-1])[0])
     return row
 
 
@@ -700,12 +723,28 @@ def triaxial_search(c: Curve):
                 return -d[:, :3].sum(axis=1) / np.maximum(np.abs(d[:, 0]), 1e-300)
 
             searches.append(c.extreme_search(dilatancy))
-    (pk, at), q_max, q_min, e_50, e_small, *more = yield from together(*searches)
+    (pk, at), (_, q_max), (_, q_min), e_50, e_small, *more = yield from together(*searches)
+    p_min = u_max = pt = dilatancies = None
+    if undrained:
+        (_, p_min), (_, u_max), pt = more
+    elif ok.any():
+        dil = -rates[ok, :3].sum(axis=1) / da[ok]
+        dilatancies = (more[0][1] if c.located else float(dil.max()), float(dil[-1]))
+    return _triaxial_found(rows, pk, at, q_max, q_min, e_50, e_small, p_min, u_max, pt, dilatancies)
+
+
+def _triaxial_found(rows, pk: dict, at, q_max: float, q_min: float, e_50, e_small, p_min, u_max, pt,
+                    dilatancies):
+    """:func:`triaxial_numbers` (values, missing) from what its searches found: the peak ``pk`` (peak_search) and the
+    columns ``at`` it; the largest and smallest q; E50 and the small-strain secant modulus (None: not found); the
+    undrained smallest p, largest u_pore and the columns at the phase transformation (None: none; p_min None: a
+    drained test); the drained (largest, last) dilatancy (None: ε_a did not move)."""
+    undrained = p_min is not None
     eta_peak = math.copysign(pk["value"], float(stress_ratio(at)[0]) or 1.0)
     out = {"phi_peak_deg": phi_from_eta(eta_peak), "eta_peak": eta_peak, "eps_a_peak": float(at["eps_a"][0]),
            "q_peak": float(at["q"][0]), "phi_end_deg": phi_from_eta(float(stress_ratio(rows)[-1])),
            "eta_end": float(stress_ratio(rows)[-1]), "peak_plateau": bool(pk["plateau"]),
-           "peak_rising": bool(pk["rising"]), "q_max": q_max[1], "q_min": q_min[1]}
+           "peak_rising": bool(pk["rising"]), "q_max": q_max, "q_min": q_min}
     missing = {}
     if e_50 is not None:
         out["E50"] = e_50
@@ -716,7 +755,6 @@ def triaxial_search(c: Curve):
     else:
         out["E_sec_1e-5"] = e_small
     if undrained:
-        (_, p_min), (_, u_max), pt = more
         out.update(p_min=p_min, u_pore_max=u_max)
         if pt is None:
             for name in ("q_pt", "p_pt", "eps_a_pt"):
@@ -725,10 +763,75 @@ def triaxial_search(c: Curve):
             out.update(q_pt=float(pt["q"][0]), p_pt=float(pt["p"][0]), eps_a_pt=float(pt["eps_a"][0]))
     else:
         out.update(eps_v_peak=float(at["eps_v"][0]), eps_v_end=float(rows["eps_v"][-1]))
-        if ok.any():
-            dil = -rates[ok, :3].sum(axis=1) / da[ok]
-            out.update(dilatancy_max=more[0][1] if c.located else float(dil.max()), dilatancy_end=float(dil[-1]))
+        if dilatancies is not None:
+            out.update(dilatancy_max=dilatancies[0], dilatancy_end=dilatancies[1])
     return out, missing
+
+
+#: the columns a triaxial run's numbers read, made as the compiled search makes them (gshlab.engine.locate.triaxial)
+_TRIAXIAL_READS = ("q", "p", "eta", "eps_a", "eps_v")
+
+
+def _triaxial_on_kernel(g):
+    """(rows, headline's located numbers, :func:`triaxial_numbers`) of a triaxial run's result ``g`` from one call of
+    the compiled search :func:`gshlab.engine.locate.triaxial` — the searches of :func:`headline` and
+    :func:`triaxial_search` on the same samples with the same refinements, the same numbers bit for bit — or None
+    where it does not run (rows, not a result with a kept solution; kernels interpreted; a solution of more than one
+    piece or not of kept steps; columns not the axisymmetric ones; a case it leaves to the searches). The numbers
+    are kept with the result, as :func:`numbers` keeps them."""
+    if not (jit.active() and hasattr(g, "columns_at") and getattr(g, "solution", None) is not None):
+        return None
+    made = g.__dict__.get("_triaxial_kernel")
+    if made is None or made[1] is not g.t:
+        made = (_triaxial_kernel(g), g.t)
+        g.__dict__["_triaxial_kernel"] = made
+    return made[0]
+
+
+def _triaxial_kernel(g):
+    """:func:`_triaxial_on_kernel`, made."""
+    sol, sources = g.solution, g.column_sources()
+    undrained = "u_pore" in sources
+    if (len(sol.pieces) != 1 or any(sources.get(name) != "axisym" for name in _TRIAXIAL_READS)
+            or undrained and not (sources["u_pore"] == "lab"
+                                  and "u_pore" in getattr(g.lab_columns, "kernel_columns", ()))):
+        return None
+    args = _piece_arguments(g, 0)
+    if args is None:
+        return None
+    locate = _locate()
+    rows = _numeric(g.columns())
+    q0 = float(rows["q"][0])
+    floor = _floor(g) * max(abs(float(rows["p"][0])), 1e-300)
+    small = SMALL_STRAIN if np.abs(rows["eps_a"]).max() >= SMALL_STRAIN else 0.0
+    ts = _sample_places(sol)
+    n, ny = len(ts), args[3].shape[2]
+    out, r = np.empty(locate.T_SIZE), np.empty(2)
+    locate.triaxial(ts, q0, floor, small, undrained, np.array([EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN]),
+                    np.empty((n, ny)), np.empty((n, ny)), np.empty((n, 6)), np.empty((n, locate.N_COLUMNS)),
+                    np.empty(n), np.empty(n, dtype=np.int64), *args, r, out)
+    if out[locate.T_DONE] != 1.0:
+        return None
+
+    def cols(*names):  # the columns at a place, as a search's ``at_search`` gives them
+        return {name: out[i:i + 1] for name, i in zip(("q", "p", "eps_a", "eps_v"), names)}
+
+    pk = {"t": float(out[locate.T_PEAK_T]), "value": float(out[locate.T_PEAK]),
+          "plateau": out[locate.T_PLATEAU] == 1.0, "rising": out[locate.T_RISING] == 1.0}
+    at = cols(locate.T_PEAK_Q, locate.T_PEAK_P, locate.T_PEAK_EPS_A, locate.T_PEAK_EPS_V)
+    q_max, q_min, e_50 = float(out[locate.T_Q_MAX]), float(out[locate.T_Q_MIN]), float(out[locate.T_E50])
+    e_small = float(out[locate.T_E_SEC]) if small > 0.0 else None
+    p_min = u_max = pt = dilatancies = None
+    if undrained:
+        p_min, u_max = float(out[locate.T_P_MIN]), float(out[locate.T_U_PORE_MAX])
+        if out[locate.T_PT] == 1.0:
+            pt = cols(locate.T_PT_Q, locate.T_PT_P, locate.T_PT_EPS_A)
+    elif out[locate.T_DILATANCY] == 1.0:
+        dilatancies = (float(out[locate.T_DILATANCY_MAX]), float(out[locate.T_DILATANCY_END]))
+    nums = _triaxial_found(rows, pk, at, q_max, q_min, None if math.isnan(e_50) else e_50, e_small, p_min, u_max,
+                           pt, dilatancies)
+    g.__dict__.setdefault("_numbers", {}).setdefault("triaxial", nums)
+    return rows, ((q_max, float(out[locate.T_EPS_A_AT_Q_MAX])), q_min, float(out[locate.T_ETA_MAX]), u_max), nums
 
 
 # ---------------------------------------------------------------------------------------------- oedometer
@@ -1019,7 +1122,8 @@ NUMBERS = {"triaxial": triaxial_numbers, "oedometer": oedometer_numbers, "cyclic
 def numbers(test: str, result) -> tuple[dict, dict]:
     """NUMBERS[test] of one run's result — located on its solution where the run kept one — computed once per
     result: the summary line, the comparison table, the sweep summary and the metadata read these."""
-    return Curve.of(result).run(numbers_search(test, result))
+    fast = _triaxial_on_kernel(result) if test == "triaxial" else None
+    return fast[2] if fast is not None else Curve.of(result).run(numbers_search(test, result))
 
 
 #: the numbers of the tests that locate them, as searches of a curve
