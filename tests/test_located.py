@@ -428,7 +428,7 @@ def test_the_compiled_refinements_find_what_the_rounds_find_bit_for_bit(test, op
     """Where the kernels are compiled, a located number's refinement runs in one call (gshlab.engine.locate) instead
     of round by round through the searches: every headline number and metric is the same to the last bit, and the
     compiled refinement ran for most of them (the undrained u_pore, the stiff scene's collocation steps, the
-    oedometer's two segments included; a bracket across a segment's end and the void-ratio check's crossing are
+    oedometer's two segments and a bracket across their boundary included; the void-ratio check's crossing is
     refined in rounds)."""
     from gshlab.tests_lab import metrics
     from gshlab.tests_lab.oedometer import OEDOMETER
@@ -460,10 +460,11 @@ def test_the_compiled_refinements_find_what_the_rounds_find_bit_for_bit(test, op
 
 
 #: triaxial runs whose numbers the compiled search finds: drained and undrained, dense and loose, extension, a run too
-#: short for the small-strain modulus, the stiff scene's collocation steps, every kind of step
+#: short for the small-strain modulus, the stiff scene's collocation steps, every kind of step, steps of two kinds in
+#: one solution (vw+igs: its segment goes on with radau5's collocation steps where dopri5's grew stiff)
 _TRIAXIAL_SEARCHED = [
-    dict(model="vw,gsh,kolymbas", material="karlsruhe"),
-    dict(model="vw,gsh,kolymbas", material="karlsruhe", drained=False),
+    dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe"),
+    dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe", drained=False),
     dict(model="vw,kolymbas", material="karlsruhe", e0=0.9),
     dict(model="vw,kolymbas", material="karlsruhe", e0=0.9, drained=False),
     dict(model="gsh", material="karlsruhe", drained=False, p0=300.0),

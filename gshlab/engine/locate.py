@@ -1,5 +1,6 @@
 """The refinements of a located number, compiled: the grid search for a largest value and the Illinois root of
-:mod:`gshlab.tests_lab.metrics` (``_largest_steps``, ``_root_steps``) run on one piece of a kept solution in one call.
+:mod:`gshlab.tests_lab.metrics` (``_largest_steps``, ``_root_steps``) run on a kept solution in one call, and
+the searches of a triaxial run's numbers around them (:func:`triaxial`).
 
 A located number is first bracketed among samples of the solution, then refined inside the bracket round by round;
 in Python each round is a trip through the searches' generators and an evaluation of the columns (~70 µs for a vw
@@ -9,6 +10,17 @@ stress (:func:`gshlab.engine.rhs.stress_rows`) and the column function in the or
 :func:`gshlab.tensor.axisym_columns` — so that it finds the same place and value bit for bit
 (tests/test_located.py holds them equal). The column functions it knows are the ``F_*`` codes below; a number on
 any other column (the DSS columns, a lab column it does not know) is refined in Python.
+
+A triaxial run's numbers (the headline's and the test's: some nine refinements, their brackets among ~140 samples,
+the values at the places found) cost ~1 ms through the searches in Python even with each refinement compiled;
+:func:`triaxial` runs those searches themselves, step for step the same, in one call (~0.1 ms for a vw run).
+
+The kernels take the solution as one tuple ``sol`` = (forms, nodes, kinds, t0, h, Q, start, end, mid, par, flags,
+s0): the kept steps of all its pieces one after another (t0, h, Q; a place finds its step among them as
+:class:`gshlab.engine.solution.Solution` finds its piece, then its step), each step's kind of continuous extension
+(``kinds``: a row of ``forms``, the :func:`pieces_at` form, and of ``nodes``, its nodes), the solution's ends, the
+model (mid, par, flags) and the stress at the run's start; and their scratch as ``work`` = (x, tc, k, Y, S, v):
+LOCATE_POINTS places, clipped places, steps, states, stresses and values.
 """
 from __future__ import annotations
 
@@ -58,11 +70,11 @@ def column(what, ref, Y, S, s0, i):
 
 
 @kernel(counted=False)
-def states(derivative, stress, form, t0, h, Q, nodes, start, end, mid, par, flags, x, n, tc, k, Y, S):
-    """Y[i] = the state at the places x[i], i < n (``derivative``: its rate), on the kept steps (t0, h, Q, nodes;
-    ``form`` of :func:`pieces_at`) of the piece that holds them, clipped to the solution's [start, end] as
-    :class:`gshlab.engine.solution.Solution` clips; ``stress``: S[i] its stress, of the model (mid, par, flags);
-    tc, k: scratch (clipped places, steps)."""
+def states(derivative, stress, sol, x, n, tc, k, Y, S):
+    """Y[i] = the state of the solution ``sol`` at the places x[i], i < n (``derivative``: its rate), clipped to
+    its [start, end] as :class:`gshlab.engine.solution.Solution` clips; ``stress``: S[i] its stress; tc, k: scratch
+    (clipped places, steps)."""
+    forms, nodes, kinds, t0, h, Q, start, end, mid, par, flags, s0 = sol
     last = t0.size - 1
     for i in range(n):
         t = x[i]
@@ -73,29 +85,41 @@ def states(derivative, stress, form, t0, h, Q, nodes, start, end, mid, par, flag
         tc[i] = t
         j = np.searchsorted(t0, t, side="right") - 1
         k[i] = 0 if j < 0 else last if j > last else j
-    pieces_at(form, derivative, t0, h, Q, nodes, tc[:n], k[:n], Y[:n])
+    kind = kinds[k[0]]
+    one = True
+    for i in range(1, n):
+        if kinds[k[i]] != kind:
+            one = False
+            break
+    if one:  # the places' steps are of one kind (every step of a solution of one piece)
+        pieces_at(forms[kind], derivative, t0, h, Q, nodes[kind], tc[:n], k[:n], Y[:n])
+    else:
+        for i in range(n):
+            kind = kinds[k[i]]
+            pieces_at(forms[kind], derivative, t0, h, Q, nodes[kind], tc[i:i + 1], k[i:i + 1], Y[i:i + 1])
     if stress:
         stress_rows(mid, par, flags, Y[:n], S[:n])
 
 
 @kernel(counted=False)
-def column_values(what, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, n, tc, k, Y, S, v):
-    """v[i] = the column function ``what`` (:func:`column`) at the places x[i], i < n (:func:`states`; the other
-    arguments are its own)."""
+def column_values(what, ref, sol, x, n, tc, k, Y, S, v):
+    """v[i] = the column function ``what`` (:func:`column`) at the places x[i], i < n, of the solution ``sol``
+    (:func:`states`; the other arguments are its own)."""
     derivative = what == F_DILATANCY
     stress = not (derivative or what == F_ABS_EPS_A or what == F_EPS_A or what == F_EPS_V)
-    states(derivative, stress, form, t0, h, Q, nodes, start, end, mid, par, flags, x, n, tc, k, Y, S)
+    states(derivative, stress, sol, x, n, tc, k, Y, S)
     for i in range(n):
-        v[i] = column(what, ref, Y, S, s0, i)
+        v[i] = column(what, ref, Y, S, sol[11], i)
 
 
 @kernel(counted=False)
-def refine(task, what, ref, sign, level, a, b, fa, fb, tol, form, t0, h, Q, nodes, start, end, mid, par, flags, s0,
-           x, tc, k, Y, S, v, out):
+def refine(task, what, ref, sign, level, a, b, fa, fb, tol, sol, work, out):
     """``task`` LARGEST: out = (x, sign·f(x)) where sign·f is largest on [a, b] — LOCATE_POINTS (x.size) places a
     round, the bracket narrowed to the two intervals around the best, to ``tol`` (``_largest_steps``). ROOT: out[0]
     = the root of f − level between a (f − level = fa < 0) and b (fb ≥ 0) by the Illinois method to ``tol``
-    (``_root_steps``). f: the column function ``what`` (:func:`column_values`, the other arguments its own)."""
+    (``_root_steps``). f: the column function ``what`` (:func:`column_values`) of the solution ``sol``; ``work``:
+    scratch (the module docstring)."""
+    x, tc, k, Y, S, v = work
     if task == LARGEST:
         m = x.size
         x_best = a
@@ -104,7 +128,7 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, form, t0, h, Q, node
             hh = (b - a) / (m + 1)
             for i in range(m):
                 x[i] = (i + 1.0) * hh + a
-            column_values(what, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, m, tc, k, Y, S, v)
+            column_values(what, ref, sol, x, m, tc, k, Y, S, v)
             j = 0  # np.argmax: the first largest, or the first NaN
             best = sign * v[0]
             if best == best:
@@ -144,7 +168,7 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, form, t0, h, Q, node
             xr = 0.5 * (a + b)
         probed = near
         x[0] = xr
-        column_values(what, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, 1, tc, k, Y, S, v)
+        column_values(what, ref, sol, x, 1, tc, k, Y, S, v)
         fx = v[0] - level
         if fx >= 0.0:
             b = xr
@@ -161,7 +185,7 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, form, t0, h, Q, node
     out[0] = b
 
 
-# ---------------------------------------------------------------------------------------------- a triaxial run's numbers
+# --------------------------------------------------------------------------------------------- a triaxial run's numbers
 _EPS = float(np.finfo(float).eps)
 #: the located numbers of a triaxial run in :func:`triaxial`'s ``out`` (NaN where a number has no value): DONE 1 where
 #: the kernel found them all (0: a case it leaves to the searches in Python), the largest q, ε_a there, the smallest
@@ -201,8 +225,7 @@ def _first_largest(V, f, sign, n):
 
 
 @kernel(counted=False)
-def _extreme(f, ref, sign, ts, V, tol, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
-             r):
+def _extreme(f, ref, sign, ts, V, tol, sol, work, r):
     """(r[0], r[1]) = (t, f there) where sign·f is largest: the largest sample (at the places ts, values V[:, f]),
     refined between its neighbours and kept where it passes the sample by more than round-off (``extreme_search``)."""
     n = ts.size
@@ -212,8 +235,7 @@ def _extreme(f, ref, sign, ts, V, tol, form, t0, h, Q, nodes, start, end, mid, p
     lo = ts[j - 1 if j > 0 else 0]
     hi = ts[j + 1 if j + 1 < n else n - 1]
     if hi > lo:
-        refine(LARGEST, f, ref, sign, 0.0, lo, hi, 0.0, 0.0, _tolerance(lo, hi, tol), form, t0, h, Q, nodes, start,
-               end, mid, par, flags, s0, x, tc, k, Y, S, v, r)
+        refine(LARGEST, f, ref, sign, 0.0, lo, hi, 0.0, 0.0, _tolerance(lo, hi, tol), sol, work, r)
         if r[1] > best + 4.0 * _EPS * abs(best):
             t = r[0]
             best = r[1]
@@ -222,8 +244,7 @@ def _extreme(f, ref, sign, ts, V, tol, form, t0, h, Q, nodes, start, end, mid, p
 
 
 @kernel(counted=False)
-def _crossing(f, ref, level, ts, V, tol, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
-              r):
+def _crossing(f, ref, level, ts, V, tol, sol, work, r):
     """r[0] = the first t where f reaches ``level`` from below, bracketed by the samples and refined
     (``crossing_search``), with r[1] = 1; r[1] = 0 where no sample reaches it."""
     for i in range(ts.size):
@@ -234,63 +255,58 @@ def _crossing(f, ref, level, ts, V, tol, form, t0, h, Q, nodes, start, end, mid,
                 lo = ts[i - 1]
                 hi = ts[i]
                 refine(ROOT, f, ref, 1.0, level, lo, hi, V[i - 1, f] - level, V[i, f] - level,
-                       _tolerance(lo, hi, tol), form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
-                       S, v, r)
+                       _tolerance(lo, hi, tol), sol, work, r)
             r[1] = 1.0
             return
     r[1] = 0.0
 
 
 @kernel(counted=False)
-def _value(f, ref, t, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v):
+def _value(f, ref, t, sol, work):
     """The column function f at the place t."""
+    x, tc, k, Y, S, v = work
     x[0] = t
-    column_values(f, ref, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, 1, tc, k, Y, S, v)
+    column_values(f, ref, sol, x, 1, tc, k, Y, S, v)
     return v[0]
 
 
 @kernel(counted=False)
-def triaxial(ts, q0, floor, small, undrained, tols, Ys, Ds, Ss, V, tcs, ks, form, t0, h, Q, nodes, start, end, mid,
-             par, flags, s0, x, tc, k, Y, S, v, r, out):
-    """The located numbers of a triaxial run on one piece of kept steps, in ``out`` (the T_* places): the searches
-    of gshlab.tests_lab.metrics (``headline``'s and ``triaxial_search``'s) on the samples at the places ts, refined
-    by :func:`refine` — the same samples, brackets and refinements, so the same numbers bit for bit. q0: q at the
-    start; floor: the turn of p that counts (``turn_search``); small: the secant modulus' strain (0: the rows do not
-    resolve it); tols: EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN; Ys, Ds, Ss, V, tcs, ks: scratch for the
-    samples' states, rates, stresses, column values (N_COLUMNS), places and steps; r: scratch (2); the rest is
-    :func:`refine`'s."""
+def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
+    """The located numbers of a triaxial run on the kept steps of its solution ``sol``, in ``out`` (the T_*
+    places): the searches of gshlab.tests_lab.metrics (``headline``'s and ``triaxial_search``'s) on the samples at
+    the places ts, refined by :func:`refine` — the same samples, brackets and refinements, so the same numbers bit
+    for bit. q0: q at the start; floor: the turn of p that counts (``turn_search``); small: the secant modulus'
+    strain (0: the rows do not resolve it); tols: EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN; samples: scratch
+    (Ys, Ds, Ss, V, tcs, ks) for the samples' states, rates, stresses, column values (N_COLUMNS), clipped places and
+    steps; work: :func:`refine`'s scratch; r: scratch (2)."""
     n = ts.size
     ext, loc, plateau_rel, span = tols[0], tols[1], tols[2], tols[3]
-    states(False, True, form, t0, h, Q, nodes, start, end, mid, par, flags, ts, n, tcs, ks, Ys, Ss)
-    states(True, False, form, t0, h, Q, nodes, start, end, mid, par, flags, ts, n, tcs, ks, Ds, Ss)
+    Ys, Ds, Ss, V, tcs, ks = samples
+    states(False, True, sol, ts, n, tcs, ks, Ys, Ss)
+    states(True, False, sol, ts, n, tcs, ks, Ds, Ss)
     for i in range(n):
         for f in range(N_COLUMNS):
-            V[i, f] = column(f, q0, Ds if f == F_DILATANCY else Ys, Ss, s0, i)
+            V[i, f] = column(f, q0, Ds if f == F_DILATANCY else Ys, Ss, sol[11], i)
     for j in range(T_SIZE):
         out[j] = np.nan
     out[T_DONE] = 0.0
     # the headline's: the largest q and ε_a there, the smallest q, the largest η
-    _extreme(F_Q, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v, r)
+    _extreme(F_Q, 0.0, 1.0, ts, V, ext, sol, work, r)
     out[T_Q_MAX] = r[1]
-    out[T_EPS_A_AT_Q_MAX] = _value(F_EPS_A, 0.0, r[0], form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x,
-                                   tc, k, Y, S, v)
-    _extreme(F_Q, 0.0, -1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
-             r)
+    out[T_EPS_A_AT_Q_MAX] = _value(F_EPS_A, 0.0, r[0], sol, work)
+    _extreme(F_Q, 0.0, -1.0, ts, V, ext, sol, work, r)
     out[T_Q_MIN] = r[1]
-    _extreme(F_ETA, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v,
-             r)
+    _extreme(F_ETA, 0.0, 1.0, ts, V, ext, sol, work, r)
     out[T_ETA_MAX] = r[1]
     # the peak of |η| (``peak_search``): its largest value, or where a plateau to the end begins
-    _extreme(F_ABS_RATIO, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
-             S, v, r)
+    _extreme(F_ABS_RATIO, 0.0, 1.0, ts, V, ext, sol, work, r)
     t_max = r[0]
     v_max = r[1]
     t_peak = t_max
     plateau = False
     if v_max > 0.0:
         band = v_max * (1.0 - plateau_rel)
-        _crossing(F_ABS_RATIO, 0.0, band, ts, V, loc, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
-                  k, Y, S, v, r)
+        _crossing(F_ABS_RATIO, 0.0, band, ts, V, loc, sol, work, r)
         if r[1] > 0.0 and ts[n - 1] - r[0] >= span * (ts[n - 1] - ts[0]):
             plateau = True
             for i in range(n):
@@ -303,39 +319,30 @@ def triaxial(ts, q0, floor, small, undrained, tols, Ys, Ds, Ss, V, tcs, ks, form
     out[T_PEAK_T] = t_peak
     out[T_PLATEAU] = 1.0 if plateau else 0.0
     out[T_RISING] = 1.0 if not plateau and t_max >= ts[n - 1] else 0.0
-    out[T_PEAK_Q] = _value(F_Q, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v)
-    out[T_PEAK_P] = _value(F_P, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S, v)
-    out[T_PEAK_EPS_A] = _value(F_EPS_A, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k,
-                               Y, S, v)
-    out[T_PEAK_EPS_V] = _value(F_EPS_V, 0.0, t_peak, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k,
-                               Y, S, v)
+    out[T_PEAK_Q] = _value(F_Q, 0.0, t_peak, sol, work)
+    out[T_PEAK_P] = _value(F_P, 0.0, t_peak, sol, work)
+    out[T_PEAK_EPS_A] = _value(F_EPS_A, 0.0, t_peak, sol, work)
+    out[T_PEAK_EPS_V] = _value(F_EPS_V, 0.0, t_peak, sol, work)
     # E50: half the largest change of q over the axial strain where q has changed by half of it
-    _extreme(F_ABS_DQ, q0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S,
-             v, r)
+    _extreme(F_ABS_DQ, q0, 1.0, ts, V, ext, sol, work, r)
     dq_max = r[1]
     if dq_max > 0.0:
-        _crossing(F_ABS_DQ, q0, 0.5 * dq_max, ts, V, loc, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x,
-                  tc, k, Y, S, v, r)
+        _crossing(F_ABS_DQ, q0, 0.5 * dq_max, ts, V, loc, sol, work, r)
         if r[1] == 0.0:
             return
-        strain = abs(_value(F_EPS_A, 0.0, r[0], form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
-                            S, v))
+        strain = abs(_value(F_EPS_A, 0.0, r[0], sol, work))
         if strain > 0.0:
             out[T_E50] = 0.5 * dq_max / strain
     # the secant modulus where |ε_a| first reaches ``small``
     if small > 0.0:
-        _crossing(F_ABS_EPS_A, 0.0, small, ts, V, loc, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
-                  k, Y, S, v, r)
+        _crossing(F_ABS_EPS_A, 0.0, small, ts, V, loc, sol, work, r)
         if r[1] == 0.0:
             return
-        out[T_E_SEC] = abs(_value(F_Q, 0.0, r[0], form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
-                                  S, v) - q0) / small
+        out[T_E_SEC] = abs(_value(F_Q, 0.0, r[0], sol, work) - q0) / small
     if undrained:
-        _extreme(F_P, 0.0, -1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y, S,
-                 v, r)
+        _extreme(F_P, 0.0, -1.0, ts, V, ext, sol, work, r)
         out[T_P_MIN] = r[1]
-        _extreme(F_U_PORE, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc, k, Y,
-                 S, v, r)
+        _extreme(F_U_PORE, 0.0, 1.0, ts, V, ext, sol, work, r)
         out[T_U_PORE_MAX] = r[1]
         # the phase transformation (``turn_search`` of p): the first minimum after a fall that p rises from
         out[T_PT] = 0.0
@@ -353,17 +360,13 @@ def triaxial(ts, q0, floor, small, undrained, tols, Ys, Ds, Ss, V, tcs, ks, form
             elif p - V[low, F_P] > floor:
                 a = ts[low - 1]
                 b = ts[low + 1 if low + 1 < n else n - 1]
-                refine(LARGEST, F_P, 0.0, -1.0, 0.0, a, b, 0.0, 0.0, _tolerance(a, b, ext), form, t0, h, Q, nodes,
-                       start, end, mid, par, flags, s0, x, tc, k, Y, S, v, r)
+                refine(LARGEST, F_P, 0.0, -1.0, 0.0, a, b, 0.0, 0.0, _tolerance(a, b, ext), sol, work, r)
                 w = -V[low, F_P]
                 t_pt = r[0] if r[1] > w + 4.0 * _EPS * abs(w) else ts[low]
                 out[T_PT] = 1.0
-                out[T_PT_Q] = _value(F_Q, 0.0, t_pt, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
-                                     k, Y, S, v)
-                out[T_PT_P] = _value(F_P, 0.0, t_pt, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
-                                     k, Y, S, v)
-                out[T_PT_EPS_A] = _value(F_EPS_A, 0.0, t_pt, form, t0, h, Q, nodes, start, end, mid, par, flags, s0,
-                                         x, tc, k, Y, S, v)
+                out[T_PT_Q] = _value(F_Q, 0.0, t_pt, sol, work)
+                out[T_PT_P] = _value(F_P, 0.0, t_pt, sol, work)
+                out[T_PT_EPS_A] = _value(F_EPS_A, 0.0, t_pt, sol, work)
                 break
     else:
         # the dilatancy −dε_v/|dε_a| where ε_a moves: its largest value and its last sample's
@@ -373,8 +376,7 @@ def triaxial(ts, q0, floor, small, undrained, tols, Ys, Ds, Ss, V, tcs, ks, form
                 last = i
         out[T_DILATANCY] = 0.0
         if last >= 0:
-            _extreme(F_DILATANCY, 0.0, 1.0, ts, V, ext, form, t0, h, Q, nodes, start, end, mid, par, flags, s0, x, tc,
-                     k, Y, S, v, r)
+            _extreme(F_DILATANCY, 0.0, 1.0, ts, V, ext, sol, work, r)
             out[T_DILATANCY] = 1.0
             out[T_DILATANCY_MAX] = r[1]
             out[T_DILATANCY_END] = -(Ds[last, 0] + Ds[last, 1] + Ds[last, 2]) / abs(Ds[last, 0])

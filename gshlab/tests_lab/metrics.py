@@ -107,7 +107,6 @@ class Curve:
         self.rows = _numeric(rows)
         self.result = result if result is not None and getattr(result, "solution", None) is not None else None
         self._found, self._busy = {}, set()  # extremes of shared functions found, and being searched for
-        self._pieces: dict = {}  # the compiled refinement's arguments for each piece of steps (_piece_args)
         n = len(next(iter(self.rows.values())))
         if self.result is None:
             self.ts = np.arange(n, dtype=float)
@@ -280,7 +279,7 @@ class Curve:
         """What the compiled refinement ``task`` (:func:`gshlab.engine.locate.refine`) finds in one call — the same as
         the search round by round, bit for bit — or None where it cannot run: kernels interpreted, fn not a
         function it knows (:func:`_on_kernel`) or its columns neither the axisymmetric ones nor lab columns it makes
-        (the run's ``lab_columns.kernel_columns``), [a, b] not inside one piece of steps."""
+        (the run's ``lab_columns.kernel_columns``), a solution not all of kept steps of one form."""
         mark = getattr(fn, "on_kernel", None)
         if mark is None or not jit.active():
             return None
@@ -288,31 +287,13 @@ class Curve:
         sources, lab = self.result.column_sources(), getattr(self.result.lab_columns, "kernel_columns", ())
         if any(sources.get(name) != "axisym" and not (sources.get(name) == "lab" and name in lab) for name in reads):
             return None
-        args = self._piece_args(a, b)
+        args = _kernel_arguments(self.result)
         if args is None:
             return None
         locate, out = _locate(), np.empty(2)
         locate.refine(getattr(locate, task), getattr(locate, code), ref, sign, level, float(a), float(b), fa, fb, tol,
                       *args, out)
         return out
-
-    def _piece_args(self, a, b):
-        """The arguments of :func:`gshlab.engine.locate.refine` for the piece of steps that holds [a, b] — its
-        steps, the solution's ends, the model and the stress at the start, scratch — made once a piece; None where no
-        one piece of kept steps holds both ends."""
-        sol = self.result.solution
-        which = 0
-        if len(sol.pieces) > 1:  # the piece of each end, as Solution picks it
-            starts = np.array([p.start for p in sol.pieces])
-            ends = np.minimum(np.maximum([a, b], sol.start), sol.end)
-            of_ends = np.clip(np.searchsorted(starts, ends, side="right") - 1, 0, len(starts) - 1)
-            if of_ends[0] != of_ends[1]:
-                return None
-            which = int(of_ends[0])
-        made = self._pieces
-        if which not in made:
-            made[which] = _piece_arguments(self.result, which)
-        return made[which]
 
     def _through(self, steps, fn, answer):
         """A search over places (``steps``: yields places, is sent values; :func:`_root_steps`, :func:`_largest_steps`)
@@ -368,20 +349,39 @@ def _sample_places(solution) -> np.ndarray:
     return np.append((knots[:-1, None] + np.diff(knots)[:, None] * frac).ravel(), knots[-1])
 
 
-def _piece_arguments(result, which: int):
-    """The arguments of :func:`gshlab.engine.locate.refine` for the piece ``which`` of the run's solution — its
-    steps, the solution's ends, the model and the stress at the start, scratch — or None where it is not a piece of
-    kept steps."""
+def _kernel_arguments(result):
+    """(sol, work): the solution of the run and scratch as :mod:`gshlab.engine.locate` takes them (its module
+    docstring) — the kept steps of all its pieces one after another, each step's kind of continuous extension, its
+    ends, the model and the stress at the start — made once a result; None where a piece is not of kept steps
+    (scipy's dense output)."""
     from ..engine.solution import StepPieces
 
-    sol, model = result.solution, result.model
-    piece = sol.pieces[which]
-    if not isinstance(piece, StepPieces):
-        return None
-    m, ny = len(_GRID), piece.Q.shape[2]
-    return (*piece.kernel_arrays(), sol.start, sol.end, int(model.kernel_id), model.param_array, int(model.flags),
-            result.stress[0], np.empty(m), np.empty(m), np.empty(m, dtype=np.int64), np.empty((m, ny)),
-            np.empty((m, 6)), np.empty(m))
+    sol = result.solution
+    made = result.__dict__.get("_kernel_arguments")
+    if made is not None and made[1] is sol:
+        return made[0]
+    args = None
+    if all(isinstance(piece, StepPieces) for piece in sol.pieces):
+        steps = [piece.kernel_arrays() for piece in sol.pieces]  # (form, t0, h, Q, nodes) of each
+        if len(steps) == 1:
+            form, t0, h, Q, nodes = steps[0]
+            forms, nodes, kinds = np.array([form]), nodes[None, :], np.zeros(len(t0), dtype=np.int64)
+        else:
+            kind_of = {}  # (form, nodes) -> its row in forms and nodes
+            for form, *_, nodes in steps:
+                kind_of.setdefault((form, nodes.tobytes()), len(kind_of))
+            forms = np.array([form for form, _ in kind_of], dtype=np.int64)
+            nodes = np.array([np.frombuffer(b) for _, b in kind_of])
+            kinds = np.concatenate([np.full(len(t0), kind_of[form, nodes.tobytes()], dtype=np.int64)
+                                    for form, t0, _, _, nodes in steps])
+            t0, h, Q = (np.concatenate([s[i] for s in steps]) for i in (1, 2, 3))
+        model, m, ny = result.model, len(_GRID), Q.shape[2]
+        args = ((forms, nodes, kinds, t0, h, Q, sol.start, sol.end, int(model.kernel_id), model.param_array,
+                 int(model.flags), result.stress[0]),
+                (np.empty(m), np.empty(m), np.empty(m, dtype=np.int64), np.empty((m, ny)), np.empty((m, 6)),
+                 np.empty(m)))
+    result.__dict__["_kernel_arguments"] = (args, sol)
+    return args
 
 
 class _Rows(Mapping):
@@ -776,9 +776,9 @@ def _triaxial_on_kernel(g):
     """(rows, headline's located numbers, :func:`triaxial_numbers`) of a triaxial run's result ``g`` from one call of
     the compiled search :func:`gshlab.engine.locate.triaxial` — the searches of :func:`headline` and
     :func:`triaxial_search` on the same samples with the same refinements, the same numbers bit for bit — or None
-    where it does not run (rows, not a result with a kept solution; kernels interpreted; a solution of more than one
-    piece or not of kept steps; columns not the axisymmetric ones; a case it leaves to the searches). The numbers
-    are kept with the result, as :func:`numbers` keeps them."""
+    where it does not run (rows, not a result with a kept solution; kernels interpreted; a solution not of kept steps
+    of one form, :func:`_kernel_arguments`; columns not the axisymmetric ones; a case it leaves to the searches).
+    The numbers are kept with the result, as :func:`numbers` keeps them."""
     if not (jit.active() and hasattr(g, "columns_at") and getattr(g, "solution", None) is not None):
         return None
     made = g.__dict__.get("_triaxial_kernel")
@@ -792,11 +792,11 @@ def _triaxial_kernel(g):
     """:func:`_triaxial_on_kernel`, made."""
     sol, sources = g.solution, g.column_sources()
     undrained = "u_pore" in sources
-    if (len(sol.pieces) != 1 or any(sources.get(name) != "axisym" for name in _TRIAXIAL_READS)
+    if (any(sources.get(name) != "axisym" for name in _TRIAXIAL_READS)
             or undrained and not (sources["u_pore"] == "lab"
                                   and "u_pore" in getattr(g.lab_columns, "kernel_columns", ()))):
         return None
-    args = _piece_arguments(g, 0)
+    args = _kernel_arguments(g)
     if args is None:
         return None
     locate = _locate()
@@ -805,11 +805,12 @@ def _triaxial_kernel(g):
     floor = _floor(g) * max(abs(float(rows["p"][0])), 1e-300)
     small = SMALL_STRAIN if np.abs(rows["eps_a"]).max() >= SMALL_STRAIN else 0.0
     ts = _sample_places(sol)
-    n, ny = len(ts), args[3].shape[2]
+    n, ny = len(ts), args[0][5].shape[2]
+    samples = (np.empty((n, ny)), np.empty((n, ny)), np.empty((n, 6)), np.empty((n, locate.N_COLUMNS)), np.empty(n),
+               np.empty(n, dtype=np.int64))
     out, r = np.empty(locate.T_SIZE), np.empty(2)
     locate.triaxial(ts, q0, floor, small, undrained, np.array([EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN]),
-                    np.empty((n, ny)), np.empty((n, ny)), np.empty((n, 6)), np.empty((n, locate.N_COLUMNS)),
-                    np.empty(n), np.empty(n, dtype=np.int64), *args, r, out)
+                    samples, *args, r, out)
     if out[locate.T_DONE] != 1.0:
         return None
 
