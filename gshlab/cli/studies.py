@@ -22,8 +22,8 @@ def _sweep_params(test) -> list:
                                                                     "audit", "numbers"))}
     own["jobs"].opts.append("-j")
     own["numbers"].help = ("the headline numbers of every point and model in the summary, located on each run's "
-                           "solution as a single run's: over half of a point's time; default: where --summary or --plot "
-                           "writes them")
+                           "solution as a single run's (about a third of a vw triaxial point's time); default: where "
+                           "--summary or --plot writes them")
     params = [
         o(["--grid"], multiple=True, metavar="KEY=V1,V2,...",
           help="sweep KEY (a test option or a model parameter, MODEL.KEY allowed) over the values; repeatable "
@@ -83,7 +83,7 @@ def run_sweep_command(test, kw: dict, own: dict) -> int:
     increment = None
     if own.get("increment") is not None:
         increment = test.option("increment").parse(own["increment"], "cli")
-    # the headline numbers (over half of a point's time: located on each run's solution) where an output shows them
+    # the headline numbers (located on each run's solution: a third of a point's time) where an output shows them
     numbers = own["numbers"] if own["numbers"] is not None else bool(paths.get("summary") or paths.get("plot"))
     res = run_sweep(test.name, given, own["grid"], own["random_"], own["samples"], own["seed"], own["jobs"],
                     own["scheduler"], own["batch"], progress=not own["quiet"], command=command_line(),

@@ -55,7 +55,7 @@ OWN_OPTIONS = {o.name: o for o in (
            flag="--audit/--no-audit"),
     Option("numbers", "bool", True, "the headline numbers of every point and model in the summary, located on each "
            "run's solution as a single run's; off, the summary keeps status, cost and warnings (the tables are the "
-           "same, the sweep about twice as fast)", flag="--numbers/--no-numbers"),
+           "same, the sweep about 1.5 times as fast)", flag="--numbers/--no-numbers"),
 )}
 TASKS_PER_WORKER = 4  # automatic batches aim at this many tasks per worker (load balance vs overhead)
 STATUS_OK, STATUS_LIMIT, STATUS_FAILED, STATUS_ERROR = "ok", "limit", "failed", "error"

@@ -100,7 +100,8 @@ class Curve:
     Where the kernels are compiled, a refinement of a function the kernel knows (the axisymmetric columns and a few
     functions of them, :func:`_on_kernel`) runs in one call of :func:`gshlab.engine.locate.refine` instead of its
     rounds — the same places, the same operations, the same bits — and asks nothing: a triaxial run's numbers cost
-    ~1 ms instead of ~3.
+    ~1 ms instead of ~3. A triaxial run's searches themselves (:func:`headline`'s and :func:`triaxial_search`'s) run
+    in one compiled call where they can (:func:`_triaxial_on_kernel`): ~0.35 ms.
     """
 
     def __init__(self, rows, result=None):
