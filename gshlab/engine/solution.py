@@ -214,4 +214,8 @@ class Solution:
 
     def knots(self) -> np.ndarray:
         """Every step boundary of the run, in order."""
+        if len(self.pieces) == 1:
+            knots = self.pieces[0].knots()
+            if (knots[1:] > knots[:-1]).all():  # already np.unique's: sorted, no repeats
+                return knots
         return np.unique(np.concatenate([p.knots() for p in self.pieces]))

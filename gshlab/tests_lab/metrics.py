@@ -280,7 +280,7 @@ class Curve:
         """What the compiled refinement ``task`` (:func:`gshlab.engine.locate.refine`) finds in one call — the same as
         the search round by round, bit for bit — or None where it cannot run: kernels interpreted, fn not a
         function it knows (:func:`_on_kernel`) or its columns neither the axisymmetric ones nor lab columns it makes
-        (the run's ``lab_columns.kernel_columns``), a solution not all of kept steps of one form."""
+        (the run's ``lab_columns.kernel_columns``), a solution not all of kept steps (:func:`_kernel_arguments`)."""
         mark = getattr(fn, "on_kernel", None)
         if mark is None or not jit.active():
             return None
@@ -596,9 +596,7 @@ def headline(test: str, g) -> dict:
                 "dq_min": float(g["dq"].min()), "dq_max": float(g["dq"].max())}
     fast = _triaxial_on_kernel(g) if test == "triaxial" else None
     if fast is not None:
-        rows, located, nums = fast
-        (q_max, eps_a_at), q_min, eta_max, u_max = located
-        nums = [nums]
+        rows, ((q_max, eps_a_at), q_min, eta_max, u_max), found_numbers = fast
     else:
         c = Curve.of(g)
         rows = c.rows
@@ -616,6 +614,7 @@ def headline(test: str, g) -> dict:
         found = c.run(together(*own, *nums))
         (q_max, eps_a_at), (_, q_min), (_, eta_max) = found[:3]
         u_max = found[3][1] if "u_pore" in rows else None
+        found_numbers = found[-1] if nums else None
     row = {"rows": len(rows["q"]), "eps_a_end": float(rows["eps_a"][-1]), "q_max": q_max, "eps_a_at_q_max": eps_a_at,
            "q_min": q_min, "q_end": float(rows["q"][-1]), "p_end": float(rows["p"][-1]),
            "eps_v_end": float(rows["eps_v"][-1]), "e_end": float(rows["e"][-1]), "eta_max": eta_max}
@@ -626,8 +625,8 @@ def headline(test: str, g) -> dict:
         row["K0_end"] = float(rows["K0"][-1])
     if "cycle" in rows:
         row["cycles_done"] = int(rows["cycle"][-1])
-    if nums:
-        row.update((nums[0] if fast is not None else found[-1])[0])
+    if found_numbers is not None:
+        row.update(found_numbers[0])
     return row
 
 
@@ -742,10 +741,10 @@ def _triaxial_found(rows, pk: dict, at, q_max: float, q_min: float, e_50, e_smal
     drained test); the drained (largest, last) dilatancy (None: ε_a did not move)."""
     undrained = p_min is not None
     eta_peak = math.copysign(pk["value"], float(stress_ratio(at)[0]) or 1.0)
+    eta_end = float(stress_ratio({"q": rows["q"][-1:], "p": rows["p"][-1:]})[0])
     out = {"phi_peak_deg": phi_from_eta(eta_peak), "eta_peak": eta_peak, "eps_a_peak": float(at["eps_a"][0]),
-           "q_peak": float(at["q"][0]), "phi_end_deg": phi_from_eta(float(stress_ratio(rows)[-1])),
-           "eta_end": float(stress_ratio(rows)[-1]), "peak_plateau": bool(pk["plateau"]),
-           "peak_rising": bool(pk["rising"]), "q_max": q_max, "q_min": q_min}
+           "q_peak": float(at["q"][0]), "phi_end_deg": phi_from_eta(eta_end), "eta_end": eta_end,
+           "peak_plateau": bool(pk["plateau"]), "peak_rising": bool(pk["rising"]), "q_max": q_max, "q_min": q_min}
     missing = {}
     if e_50 is not None:
         out["E50"] = e_50
@@ -777,8 +776,8 @@ def _triaxial_on_kernel(g):
     """(rows, headline's located numbers, :func:`triaxial_numbers`) of a triaxial run's result ``g`` from one call of
     the compiled search :func:`gshlab.engine.locate.triaxial` — the searches of :func:`headline` and
     :func:`triaxial_search` on the same samples with the same refinements, the same numbers bit for bit — or None
-    where it does not run (rows, not a result with a kept solution; kernels interpreted; a solution not of kept steps
-    of one form, :func:`_kernel_arguments`; columns not the axisymmetric ones; a case it leaves to the searches).
+    where it does not run (rows, not a result with a kept solution; kernels interpreted; a solution not all of kept
+    steps, :func:`_kernel_arguments`; columns not the axisymmetric ones; a case it leaves to the searches).
     The numbers are kept with the result, as :func:`numbers` keeps them."""
     if not (jit.active() and hasattr(g, "columns_at") and getattr(g, "solution", None) is not None):
         return None
@@ -794,8 +793,8 @@ def _triaxial_kernel(g):
     sol, sources = g.solution, g.column_sources()
     undrained = "u_pore" in sources
     if (any(sources.get(name) != "axisym" for name in _TRIAXIAL_READS)
-            or undrained and not (sources["u_pore"] == "lab"
-                                  and "u_pore" in getattr(g.lab_columns, "kernel_columns", ()))):
+            or (undrained and not (sources["u_pore"] == "lab"
+                                   and "u_pore" in getattr(g.lab_columns, "kernel_columns", ())))):
         return None
     args = _kernel_arguments(g)
     if args is None:
