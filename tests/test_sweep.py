@@ -62,6 +62,27 @@ def test_sweep_point_equals_single_run_bit_for_bit_in_process():
     assert not numeric_equal(rows_of(res.frame, p0=200.0, hs=1000.0), other)
 
 
+@pytest.mark.parametrize("start_seconds, where", [(1e9, "this process: shorter than starting 2 worker processes"),
+                                                  (0.0, "2 local processes")])
+def test_a_sweep_left_to_the_cores_starts_workers_only_where_they_pay(monkeypatch, start_seconds, where):
+    """Without jobs, a sweep runs on the cores, unless its points after the first, at the first one's pace, would take
+    less than starting the workers does: then in this process, and ``where`` says why. The numbers are the same."""
+    from gshlab.studies import sweep as sw
+
+    monkeypatch.setattr(sw, "default_jobs", lambda: 2)
+    monkeypatch.setattr(sw, "WORKERS_START_SECONDS", start_seconds)
+    grid = {"p0": [50.0, 100.0, 200.0]}
+    res = sweep("triaxial", grid=grid, model="vw", axial_strain=0.01, points=5, jobs=None)
+    assert res.metadata["where"] == where and res.metadata["jobs"] == 2
+    alone = sweep("triaxial", grid=grid, model="vw", axial_strain=0.01, points=5, jobs=1)
+    assert numeric_equal(res.frame, alone.frame) and res.metadata["status"]["ok"] == 3
+
+
+def test_a_sweep_with_its_jobs_given_starts_them_however_short():
+    res = sweep("triaxial", grid={"p0": [50.0, 100.0]}, model="vw", axial_strain=0.01, points=5, jobs=2)
+    assert res.metadata["where"] == "2 local processes"
+
+
 def test_sweep_in_local_processes_equals_single_runs_bit_for_bit():
     res = sweep("cyclic", grid={"e0": [0.65, 0.75]}, random={"amplitude": (5e-5, 2e-4)}, samples=2, seed=3,
                 model="vw", igs=True, cycles=2, jobs=2, batch=1)

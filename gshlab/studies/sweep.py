@@ -44,7 +44,8 @@ ROW_PROBES = 64  # probe points whose rows are counted (evenly among them) for t
 OWN_OPTIONS = {o.name: o for o in (
     Option("samples", "int", None, "number of random samples (crossed with the grid)", low=1, high=MAX_POINTS),
     Option("seed", "int", 0, "seed of the random samples", low=0, high=2**63 - 1),
-    Option("jobs", "int", None, "worker processes (default: the number of cores)", low=1, high=1024),
+    Option("jobs", "int", None, "worker processes (default: the number of cores, where the sweep is longer than "
+           "starting them)", low=1, high=1024),
     Option("scheduler", "str", None, "run on Dask: tcp://HOST:PORT of a running scheduler, or 'local' for a "
            "LocalCluster of --jobs workers (needs Dask: pip install \".[dask]\" in gshlab's folder)",
            metavar="ADDRESS"),
@@ -456,6 +457,10 @@ def execute_in_process(batches, progress) -> tuple[list, list]:
 
 
 # ---------------------------------------------------------------------------------------------- local processes
+#: what starting the local worker processes costs before they return anything, in seconds: each imports numpy,
+#: gshlab and numba and loads its kernels (1.2-1.6 s on the project's 2-core machine). A sweep left to its default
+#: jobs (the cores) whose points after the first would take less than this, at the first one's pace, runs here.
+WORKERS_START_SECONDS = 1.5
 #: a batch whose worker process dies is run again in a fresh worker, at most this many times in all
 MAX_ATTEMPTS = 3
 #: how often a worker looks whether its parent (the sweep) is still there, and shows it is alive, in seconds
@@ -830,6 +835,7 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
         else OWN_OPTIONS[k].check(v, source) for k, v in own.items())
     lab, base, axes, points, models = prepare(test, dict(options), grid, random, samples, seed, source)
     n_models = len(models)
+    cores = jobs is None  # the default: the cores, where the sweep's work pays for starting them
     jobs = default_jobs() if jobs is None else jobs
     command = command or f"gshlab sweep {test}"
     size = batch_size(len(points), jobs, batch)
@@ -853,9 +859,16 @@ def run_sweep(test: str, options: dict, grid=(), random=(), samples=None, seed=0
             # the first point here: with GSHLAB_JIT=1 it compiles a cold cache once before the workers load it (by
             # default it starts the background compiler, and each process switches where its work pays: gshlab.jit)
             first, rest = batches[0].points[:1], batches[0].points[1:]
+            tic = time.perf_counter()
             warm, _ = execute_in_process([make(first)], bar)
             batches[0] = make(rest)
-            packs, envs = execute_local([b for b in batches if b.points], jobs, bar)
+            left = [b for b in batches if b.points]
+            rest_seconds = (time.perf_counter() - tic) * sum(len(b.points) for b in left)  # at the first one's pace
+            if cores and rest_seconds < WORKERS_START_SECONDS:  # --jobs not given: the workers would not pay
+                where = f"this process: shorter than starting {jobs} worker processes"
+                packs, envs = execute_in_process(left, bar)
+            else:
+                packs, envs = execute_local(left, jobs, bar)
             packs = warm + packs
     finally:
         bar.close()
@@ -971,9 +984,10 @@ def sweep(test: str, grid: dict | list | None = None, random: dict | list | None
     ``grid``: ``{"p0": [50, 100], "hs": [1000, 5800]}`` or ``["p0=50,100", ...]``; ``random``: ``{"n": (0.2, 0.4)}``
     (``(low, high, "log")`` for log-uniform) or ``["n=0.2:0.4"]`` with ``samples``/``seed``. ``options`` are the test's
     options as in ``gshlab.triaxial(...)`` (``model=``, ``material=``, ``drained=``, ``params={...}``, ...).
-    ``jobs=1`` (the default here) runs in this process, ``jobs=N`` in N local processes, ``scheduler=`` on Dask.
+    ``jobs=1`` (the default here) runs in this process, ``jobs=N`` in N local processes, ``jobs=None`` on the
+    cores where the sweep is longer than starting them (:data:`WORKERS_START_SECONDS`), ``scheduler=`` on Dask.
     ``audit=False`` skips the lab's post-run estimate of left-out effects (its warnings); the curves are the same.
-    ``numbers=False`` leaves the headline numbers out of the summary (about twice as fast; the tables are the
+    ``numbers=False`` leaves the headline numbers out of the summary (about 1.5 times as fast; the tables are the
     same).
     """
     _test(test)
