@@ -451,7 +451,7 @@ def test_the_compiled_refinements_find_what_the_rounds_find_bit_for_bit(test, op
         ran.append(out is not None)
         return out
 
-    monkeypatch.setattr(metrics, "_triaxial_on_kernel", lambda g: None)  # the whole search compiled: below
+    monkeypatch.setattr(metrics, "_numbers_on_kernel", lambda test, g: None)  # the whole search compiled: below
     monkeypatch.setattr(metrics.Curve, "_compiled", spy)
     compiled = found()
     monkeypatch.setattr(metrics.Curve, "_compiled", lambda self, *args, **kwargs: None)
@@ -459,56 +459,62 @@ def test_the_compiled_refinements_find_what_the_rounds_find_bit_for_bit(test, op
     assert sum(ran) > 0.5 * len(ran) and len(ran) >= 4 * len(compiled)
 
 
-#: triaxial runs whose numbers the compiled search finds: drained and undrained, dense and loose, extension, a run too
-#: short for the small-strain modulus, the stiff scene's collocation steps, every kind of step, steps of two kinds in
-#: one solution (vw+igs: its segment goes on with radau5's collocation steps where dopri5's grew stiff)
-_TRIAXIAL_SEARCHED = [
-    dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe"),
-    dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe", drained=False),
-    dict(model="vw,kolymbas", material="karlsruhe", e0=0.9),
-    dict(model="vw,kolymbas", material="karlsruhe", e0=0.9, drained=False),
-    dict(model="gsh", material="karlsruhe", drained=False, p0=300.0),
-    dict(model="vw", material="toyoura", compression=False, p0=50.0),
-    dict(model="vw", material="karlsruhe", axial_strain=5e-6),
-    dict(model="gsh,vw", material="karlsruhe", effects="all", axial_strain=0.002),
-    dict(model="vw", material="karlsruhe", integrator="rk4"),
-    dict(model="vw", material="karlsruhe", integrator="sdirk4", drained=False),
-    dict(model="vw", material="karlsruhe", integrator="radau5"),
-    dict(model="elastic,hypoelastic"),
+#: runs whose numbers the compiled searches find: triaxial drained and undrained, dense and loose, extension, a run
+#: too short for the small-strain modulus, the stiff scene's collocation steps, every kind of step, steps of two kinds
+#: in one solution (vw+igs: its segment goes on with radau5's collocation steps where dopri5's grew stiff); oedometer
+#: loading and unloading (two segments), loading alone
+_SEARCHED = [
+    ("triaxial", dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe")),
+    ("triaxial", dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe", drained=False)),
+    ("triaxial", dict(model="vw,kolymbas", material="karlsruhe", e0=0.9)),
+    ("triaxial", dict(model="vw,kolymbas", material="karlsruhe", e0=0.9, drained=False)),
+    ("triaxial", dict(model="gsh", material="karlsruhe", drained=False, p0=300.0)),
+    ("triaxial", dict(model="vw", material="toyoura", compression=False, p0=50.0)),
+    ("triaxial", dict(model="vw", material="karlsruhe", axial_strain=5e-6)),
+    ("triaxial", dict(model="gsh,vw", material="karlsruhe", effects="all", axial_strain=0.002)),
+    ("triaxial", dict(model="vw", material="karlsruhe", integrator="rk4")),
+    ("triaxial", dict(model="vw", material="karlsruhe", integrator="sdirk4", drained=False)),
+    ("triaxial", dict(model="vw", material="karlsruhe", integrator="radau5")),
+    ("triaxial", dict(model="elastic,hypoelastic")),
+    ("oedometer", dict(model="vw,gsh,kolymbas,vw+igs", material="karlsruhe", unload_to=100.0)),
+    ("oedometer", dict(model="vw,gsh", material="toyoura", e0=0.9)),
 ]
 
 
 @pytest.mark.skipif(not jit.active(), reason="the interpreted kernels only (GSHLAB_JIT=0 or no numba)")
-def test_the_compiled_triaxial_search_finds_what_the_searches_find_bit_for_bit(monkeypatch):
-    """Where the kernels are compiled, a triaxial run's located numbers — the headline's and the test's — are found in
-    one call (gshlab.engine.locate.triaxial): every one is the same to the last bit as the searches' in Python (with
-    their compiled refinements, and round by round), on every run here, and the runs take every branch of it
-    (a peak, a plateau, a rise to the end; a phase transformation found and not; no small-strain modulus)."""
+def test_the_compiled_searches_find_what_the_searches_find_bit_for_bit(monkeypatch):
+    """Where the kernels are compiled, a triaxial or oedometer run's located numbers — the headline's and the test's —
+    are found in one call (gshlab.engine.locate.triaxial, .oedometer): every one is the same to the last bit as the
+    searches' in Python (with their compiled refinements, and round by round), on every run here, and the runs take
+    every branch of them (a peak, a plateau, a rise to the end; a phase transformation found and not; no
+    small-strain modulus; an oedometer's Cc and Cs)."""
     from gshlab.tests_lab import metrics
+    from gshlab.tests_lab.oedometer import OEDOMETER
     from gshlab.tests_lab.triaxial import TRIAXIAL
 
     def bits(d):
         return {k: float(v).hex() if isinstance(v, float) else v for k, v in d.items()}
 
-    def found(options, on_kernel):
+    def found(test, options, on_kernel):
         out = []
-        for r in TRIAXIAL.lab_run(dict(options)).results:  # a fresh run: a result keeps the numbers found on it
-            out.append((bits(metrics.headline("triaxial", r)), bits(metrics.numbers("triaxial", r)[0]),
-                        metrics.numbers("triaxial", r)[1]))
-            assert (r.__dict__["_triaxial_kernel"][0] is not None) == on_kernel, (options, r.model.label)
+        lab = {"triaxial": TRIAXIAL, "oedometer": OEDOMETER}[test]
+        for r in lab.lab_run(dict(options)).results:  # a fresh run: a result keeps the numbers found on it
+            out.append((bits(metrics.headline(test, r)), bits(metrics.numbers(test, r)[0]),
+                        metrics.numbers(test, r)[1]))
+            assert (r.__dict__["_kernel_numbers"][test][0] is not None) == on_kernel, (options, r.model.label)
         return out
 
     seen = set()
-    for options in _TRIAXIAL_SEARCHED:
-        compiled = found(options, True)
+    for test, options in _SEARCHED:
+        compiled = found(test, options, True)
         for _, nums, missing in compiled:
-            seen.update(k for k in ("peak_plateau", "peak_rising") if nums[k])
-            seen.update(k for k in ("q_pt", "E_sec_1e-5", "dilatancy_max") if k in nums)
+            seen.update(k for k in ("peak_plateau", "peak_rising") if nums.get(k))
+            seen.update(k for k in ("q_pt", "E_sec_1e-5", "dilatancy_max", "Cc", "Cs") if k in nums)
             seen.update(f"{k} missing" for k in ("q_pt", "E_sec_1e-5") if k in missing)
         with monkeypatch.context() as m:
-            m.setattr(metrics, "_triaxial_kernel", lambda g: None)
-            assert compiled == found(options, False), options
+            m.setitem(metrics._KERNEL_SEARCHES, test, lambda g: None)
+            assert compiled == found(test, options, False), options
             m.setattr(metrics.Curve, "_compiled", lambda self, *args, **kwargs: None)
-            assert compiled == found(options, False), options
+            assert compiled == found(test, options, False), options
     assert seen >= {"peak_plateau", "peak_rising", "q_pt", "q_pt missing", "E_sec_1e-5", "E_sec_1e-5 missing",
-                    "dilatancy_max"}, seen
+                    "dilatancy_max", "Cc", "Cs"}, seen

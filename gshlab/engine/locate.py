@@ -1,6 +1,6 @@
 """The refinements of a located number, compiled: the grid search for a largest value and the Illinois root of
 :mod:`gshlab.tests_lab.metrics` (``_largest_steps``, ``_root_steps``) run on a kept solution in one call, and
-the searches of a triaxial run's numbers around them (:func:`triaxial`).
+the searches of a triaxial or oedometer run's numbers around them (:func:`triaxial`, :func:`oedometer`).
 
 A located number is first bracketed among samples of the solution, then refined inside the bracket round by round;
 in Python each round is a trip through the searches' generators and an evaluation of the columns (~70 µs for a vw
@@ -13,7 +13,8 @@ any other column (the DSS columns, a lab column it does not know) is refined in 
 
 A triaxial run's numbers (the headline's and the test's: some nine refinements, their brackets among ~140 samples,
 the values at the places found) cost ~1 ms through the searches in Python even with each refinement compiled;
-:func:`triaxial` runs those searches themselves, step for step the same, in one call (~0.1 ms for a vw run).
+:func:`triaxial` runs those searches themselves, step for step the same, in one call (~0.1 ms for a vw run), and
+:func:`oedometer` an oedometer run's.
 
 The kernels take the solution as one tuple ``sol`` = (forms, nodes, kinds, t0, h, Q, start, end, mid, par, flags,
 s0): the kept steps of all its pieces one after another (t0, h, Q; a place finds its step among them as
@@ -32,8 +33,9 @@ from .solution import pieces_at
 
 #: the functions of the columns a refinement evaluates: q, p, η = q/p (0 where p = 0), σ_a, |η| where p > 0 (else
 #: 0), |q − ref|, |ε_a|, the dilatancy −dε_v/|dε_a| of the solution's derivative (|dε_a| at least 1e-300) and the
-#: undrained triaxial's u_pore = σ_r(start) − σ_r (:func:`gshlab.tests_lab.common.pore_pressure`); ε_a and ε_v
-F_Q, F_P, F_ETA, F_SIG_A, F_ABS_RATIO, F_ABS_DQ, F_ABS_EPS_A, F_DILATANCY, F_U_PORE, F_EPS_A, F_EPS_V = range(11)
+#: undrained triaxial's u_pore = σ_r(start) − σ_r (:func:`gshlab.tests_lab.common.pore_pressure`); ε_a, ε_v and the
+#: void ratio e
+F_Q, F_P, F_ETA, F_SIG_A, F_ABS_RATIO, F_ABS_DQ, F_ABS_EPS_A, F_DILATANCY, F_U_PORE, F_EPS_A, F_EPS_V, F_E = range(12)
 #: what a refinement does: the place of the largest value of sign·f, or the root of f − level
 LARGEST, ROOT = 0, 1
 
@@ -41,7 +43,7 @@ LARGEST, ROOT = 0, 1
 @kernel(counted=False)
 def column(what, ref, Y, S, s0, i):
     """The column function ``what`` of the row i: Y the states (for F_DILATANCY their derivative), S their stresses
-    (not read by F_ABS_EPS_A, F_EPS_A, F_EPS_V and F_DILATANCY), s0 the stress at the run's start."""
+    (not read by F_ABS_EPS_A, F_EPS_A, F_EPS_V, F_E and F_DILATANCY), s0 the stress at the run's start."""
     if what == F_DILATANCY:
         d0 = abs(Y[i, 0])
         return -(Y[i, 0] + Y[i, 1] + Y[i, 2]) / (d0 if d0 >= 1e-300 or d0 != d0 else 1e-300)
@@ -51,6 +53,8 @@ def column(what, ref, Y, S, s0, i):
         return Y[i, 0]
     if what == F_EPS_V:
         return Y[i, 0] + Y[i, 1] + Y[i, 2]
+    if what == F_E:
+        return Y[i, 6]
     sig_a = S[i, 0]
     q = sig_a - 0.5 * (S[i, 1] + S[i, 2])
     p = (S[i, 0] + S[i, 1] + S[i, 2]) / 3.0
@@ -106,7 +110,7 @@ def column_values(what, ref, sol, x, n, tc, k, Y, S, v):
     """v[i] = the column function ``what`` (:func:`column`) at the places x[i], i < n, of the solution ``sol``
     (:func:`states`; the other arguments are its own)."""
     derivative = what == F_DILATANCY
-    stress = not (derivative or what == F_ABS_EPS_A or what == F_EPS_A or what == F_EPS_V)
+    stress = not (derivative or what == F_ABS_EPS_A or what == F_EPS_A or what == F_EPS_V or what == F_E)
     states(derivative, stress, sol, x, n, tc, k, Y, S)
     for i in range(n):
         v[i] = column(what, ref, Y, S, sol[11], i)
@@ -185,18 +189,20 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, sol, work, out):
     out[0] = b
 
 
-# --------------------------------------------------------------------------------------------- a triaxial run's numbers
+# ------------------------------------------------------------------------------- a triaxial or oedometer run's numbers
 _EPS = float(np.finfo(float).eps)
-#: the located numbers of a triaxial run in :func:`triaxial`'s ``out`` (NaN where a number has no value): DONE 1 where
-#: the kernel found them all (0: a case it leaves to the searches in Python), the largest q, ε_a there, the smallest
-#: q, the largest η; the peak of |η| (value, place, 1 on a plateau, 1 rising to the end) and q, p, ε_a, ε_v there;
-#: E50; the secant modulus at SMALL_STRAIN; the undrained smallest p, largest u_pore, 1 where the phase
-#: transformation was found and q, p, ε_a there; the drained 1 where ε_a moved, largest and last dilatancy
+#: the located numbers of a run in :func:`triaxial`'s and :func:`oedometer`'s ``out`` (NaN where a number has no
+#: value): DONE 1 where the kernel found them all (0: a case it leaves to the searches in Python), the headline's
+#: largest q, ε_a there, smallest q and largest η; the triaxial peak of |η| (value, place, 1 on a plateau, 1 rising
+#: to the end) and q, p, ε_a, ε_v there; E50; the secant modulus at SMALL_STRAIN; the undrained smallest p, largest
+#: u_pore, 1 where the phase transformation was found and q, p, ε_a there; the drained 1 where ε_a moved, largest
+#: and last dilatancy; the oedometer's e where σ_a first reaches the middle of its loading (in log σ_a)
 (T_DONE, T_Q_MAX, T_EPS_A_AT_Q_MAX, T_Q_MIN, T_ETA_MAX, T_PEAK, T_PEAK_T, T_PLATEAU, T_RISING, T_PEAK_Q, T_PEAK_P,
  T_PEAK_EPS_A, T_PEAK_EPS_V, T_E50, T_E_SEC, T_P_MIN, T_U_PORE_MAX, T_PT, T_PT_Q, T_PT_P, T_PT_EPS_A, T_DILATANCY,
  T_DILATANCY_MAX, T_DILATANCY_END, T_SIZE) = range(25)
-#: the columns of the samples (:func:`triaxial`'s V: one per function code)
-N_COLUMNS = 11
+O_E_AT_MID = T_PEAK
+#: the columns of the samples (V of :func:`sampled`: one per function code)
+N_COLUMNS = 12
 
 
 @kernel(counted=False)
@@ -271,6 +277,51 @@ def _value(f, ref, t, sol, work):
 
 
 @kernel(counted=False)
+def sampled(ts, q0, samples, sol):
+    """The samples (scratch ``samples`` = (Ys, Ds, Ss, V, tcs, ks)): the states Ys, their rates Ds and stresses Ss of
+    the solution ``sol`` at the places ts, and V[i, f] every column function f there (q0: the reference of
+    F_ABS_DQ); tcs, ks: clipped places and steps."""
+    Ys, Ds, Ss, V, tcs, ks = samples
+    n = ts.size
+    states(False, True, sol, ts, n, tcs, ks, Ys, Ss)
+    states(True, False, sol, ts, n, tcs, ks, Ds, Ss)
+    for i in range(n):
+        for f in range(N_COLUMNS):
+            V[i, f] = column(f, q0, Ds if f == F_DILATANCY else Ys, Ss, sol[11], i)
+
+
+@kernel(counted=False)
+def _headline(ts, V, ext, sol, work, r, out):
+    """``out`` all NaN (DONE 0), then the headline's numbers (``headline`` of gshlab.tests_lab.metrics): the largest
+    q and ε_a there, the smallest q, the largest η."""
+    for j in range(out.size):
+        out[j] = np.nan
+    out[T_DONE] = 0.0
+    _extreme(F_Q, 0.0, 1.0, ts, V, ext, sol, work, r)
+    out[T_Q_MAX] = r[1]
+    out[T_EPS_A_AT_Q_MAX] = _value(F_EPS_A, 0.0, r[0], sol, work)
+    _extreme(F_Q, 0.0, -1.0, ts, V, ext, sol, work, r)
+    out[T_Q_MIN] = r[1]
+    _extreme(F_ETA, 0.0, 1.0, ts, V, ext, sol, work, r)
+    out[T_ETA_MAX] = r[1]
+
+
+@kernel(counted=False)
+def oedometer(ts, mid, tols, samples, sol, work, r, out):
+    """The located numbers of an oedometer run (``headline``'s and ``oedometer_search``'s) in ``out``: the headline's
+    and, where mid > 0, e where σ_a first reaches ``mid`` (O_E_AT_MID); the rest as :func:`triaxial`."""
+    V = samples[3]  # the samples' column values
+    sampled(ts, 0.0, samples, sol)
+    _headline(ts, V, tols[0], sol, work, r, out)
+    if mid > 0.0:
+        _crossing(F_SIG_A, 0.0, mid, ts, V, tols[1], sol, work, r)
+        if r[1] == 0.0:
+            return
+        out[O_E_AT_MID] = _value(F_E, 0.0, r[0], sol, work)
+    out[T_DONE] = 1.0
+
+
+@kernel(counted=False)
 def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
     """The located numbers of a triaxial run on the kept steps of its solution ``sol``, in ``out`` (the T_*
     places): the searches of gshlab.tests_lab.metrics (``headline``'s and ``triaxial_search``'s) on the samples at
@@ -281,23 +332,9 @@ def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
     steps; work: :func:`refine`'s scratch; r: scratch (2)."""
     n = ts.size
     ext, loc, plateau_rel, span = tols[0], tols[1], tols[2], tols[3]
-    Ys, Ds, Ss, V, tcs, ks = samples
-    states(False, True, sol, ts, n, tcs, ks, Ys, Ss)
-    states(True, False, sol, ts, n, tcs, ks, Ds, Ss)
-    for i in range(n):
-        for f in range(N_COLUMNS):
-            V[i, f] = column(f, q0, Ds if f == F_DILATANCY else Ys, Ss, sol[11], i)
-    for j in range(T_SIZE):
-        out[j] = np.nan
-    out[T_DONE] = 0.0
-    # the headline's: the largest q and ε_a there, the smallest q, the largest η
-    _extreme(F_Q, 0.0, 1.0, ts, V, ext, sol, work, r)
-    out[T_Q_MAX] = r[1]
-    out[T_EPS_A_AT_Q_MAX] = _value(F_EPS_A, 0.0, r[0], sol, work)
-    _extreme(F_Q, 0.0, -1.0, ts, V, ext, sol, work, r)
-    out[T_Q_MIN] = r[1]
-    _extreme(F_ETA, 0.0, 1.0, ts, V, ext, sol, work, r)
-    out[T_ETA_MAX] = r[1]
+    Ds, V = samples[1], samples[3]  # the samples' rates and column values
+    sampled(ts, q0, samples, sol)
+    _headline(ts, V, ext, sol, work, r, out)
     # the peak of |η| (``peak_search``): its largest value, or where a plateau to the end begins
     _extreme(F_ABS_RATIO, 0.0, 1.0, ts, V, ext, sol, work, r)
     t_max = r[0]

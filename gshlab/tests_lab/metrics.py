@@ -100,8 +100,8 @@ class Curve:
     Where the kernels are compiled, a refinement of a function the kernel knows (the axisymmetric columns and a few
     functions of them, :func:`_on_kernel`) runs in one call of :func:`gshlab.engine.locate.refine` instead of its
     rounds — the same places, the same operations, the same bits — and asks nothing: a triaxial run's numbers cost
-    ~1 ms instead of ~3. A triaxial run's searches themselves (:func:`headline`'s and :func:`triaxial_search`'s) run
-    in one compiled call where they can (:func:`_triaxial_on_kernel`): ~0.35 ms.
+    ~1 ms instead of ~3. A triaxial or oedometer run's searches themselves (:func:`headline`'s and the test's) run
+    in one compiled call where they can (:func:`_numbers_on_kernel`): ~0.3 ms for a vw triaxial run.
     """
 
     def __init__(self, rows, result=None):
@@ -594,7 +594,7 @@ def headline(test: str, g) -> dict:
                 "response_max": float(r.max()), "alpha_at_max": float(a[r.argmax()]),
                 "dp_min": float(g["dp"].min()), "dp_max": float(g["dp"].max()),
                 "dq_min": float(g["dq"].min()), "dq_max": float(g["dq"].max())}
-    fast = _triaxial_on_kernel(g) if test == "triaxial" else None
+    fast = _numbers_on_kernel(test, g)
     if fast is not None:
         rows, ((q_max, eps_a_at), q_min, eta_max, u_max), found_numbers = fast
     else:
@@ -768,49 +768,64 @@ def _triaxial_found(rows, pk: dict, at, q_max: float, q_min: float, e_50, e_smal
     return out, missing
 
 
-#: the columns a triaxial run's numbers read, made as the compiled search makes them (gshlab.engine.locate.triaxial)
-_TRIAXIAL_READS = ("q", "p", "eta", "eps_a", "eps_v")
-
-
-def _triaxial_on_kernel(g):
-    """(rows, headline's located numbers, :func:`triaxial_numbers`) of a triaxial run's result ``g`` from one call of
-    the compiled search :func:`gshlab.engine.locate.triaxial` — the searches of :func:`headline` and
-    :func:`triaxial_search` on the same samples with the same refinements, the same numbers bit for bit — or None
-    where it does not run (rows, not a result with a kept solution; kernels interpreted; a solution not all of kept
-    steps, :func:`_kernel_arguments`; columns not the axisymmetric ones; a case it leaves to the searches).
-    The numbers are kept with the result, as :func:`numbers` keeps them."""
-    if not (jit.active() and hasattr(g, "columns_at") and getattr(g, "solution", None) is not None):
+def _numbers_on_kernel(test: str, g):
+    """(rows, headline's located numbers, the test's numbers) of a run's result ``g`` from one call of its test's
+    compiled search (:data:`_KERNEL_SEARCHES`: gshlab.engine.locate.triaxial, .oedometer) — the searches of
+    :func:`headline` and of the test's numbers on the same samples with the same refinements, the same numbers bit
+    for bit — or None where it does not run (another test; rows, not a result with a kept solution; kernels
+    interpreted; a solution not all of kept steps, :func:`_kernel_arguments`; columns not made as the kernel makes
+    them; a case it leaves to the searches). The numbers are kept with the result, as :func:`numbers` keeps them."""
+    search = _KERNEL_SEARCHES.get(test)
+    if search is None or not (jit.active() and hasattr(g, "columns_at") and getattr(g, "solution", None) is not None):
         return None
-    made = g.__dict__.get("_triaxial_kernel")
-    if made is None or made[1] is not g.t:
-        made = (_triaxial_kernel(g), g.t)
-        g.__dict__["_triaxial_kernel"] = made
-    return made[0]
+    made = g.__dict__.setdefault("_kernel_numbers", {})
+    got = made.get(test)
+    if got is None or got[1] is not g.t:
+        got = made[test] = (search(g), g.t)
+        if got[0] is not None:
+            g.__dict__.setdefault("_numbers", {}).setdefault(test, got[0][2])
+    return got[0]
 
 
-def _triaxial_kernel(g):
-    """:func:`_triaxial_on_kernel`, made."""
-    sol, sources = g.solution, g.column_sources()
-    undrained = "u_pore" in sources
-    if (any(sources.get(name) != "axisym" for name in _TRIAXIAL_READS)
-            or (undrained and not (sources["u_pore"] == "lab"
-                                   and "u_pore" in getattr(g.lab_columns, "kernel_columns", ())))):
+def _kernel_samples(g, reads: dict):
+    """(rows, sample places, scratch for the samples, the solution's arguments) of a compiled search of the result
+    ``g`` (:func:`gshlab.engine.locate.sampled`), or None where a column it reads (``reads``: name -> the group of
+    :meth:`Result.column_sources` that must make it) is made otherwise or the solution is not all of kept steps."""
+    sources = g.column_sources()
+    if any(sources.get(name) != group for name, group in reads.items()):
         return None
     args = _kernel_arguments(g)
     if args is None:
         return None
+    ts = _sample_places(g.solution)
+    n, ny = len(ts), args[0][5].shape[2]
+    samples = (np.empty((n, ny)), np.empty((n, ny)), np.empty((n, 6)), np.empty((n, _locate().N_COLUMNS)),
+               np.empty(n), np.empty(n, dtype=np.int64))
+    return _numeric(g.columns()), ts, samples, args
+
+
+#: the columns the compiled searches read: the axisymmetric ones, the void ratio (the state's)
+_AXISYM_READS = dict.fromkeys(("q", "p", "eta", "eps_a", "eps_v", "sig_a"), "axisym")
+#: the tolerances of the searches, as the kernels take them
+_TOLS = np.array([EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN])
+
+
+def _triaxial_kernel(g):
+    """:func:`_numbers_on_kernel` of a triaxial run."""
+    sources = g.column_sources()
+    undrained = "u_pore" in sources
+    if undrained and not (sources["u_pore"] == "lab" and "u_pore" in getattr(g.lab_columns, "kernel_columns", ())):
+        return None
+    made = _kernel_samples(g, _AXISYM_READS)
+    if made is None:
+        return None
+    rows, ts, samples, args = made
     locate = _locate()
-    rows = _numeric(g.columns())
     q0 = float(rows["q"][0])
     floor = _floor(g) * max(abs(float(rows["p"][0])), 1e-300)
     small = SMALL_STRAIN if np.abs(rows["eps_a"]).max() >= SMALL_STRAIN else 0.0
-    ts = _sample_places(sol)
-    n, ny = len(ts), args[0][5].shape[2]
-    samples = (np.empty((n, ny)), np.empty((n, ny)), np.empty((n, 6)), np.empty((n, locate.N_COLUMNS)), np.empty(n),
-               np.empty(n, dtype=np.int64))
     out, r = np.empty(locate.T_SIZE), np.empty(2)
-    locate.triaxial(ts, q0, floor, small, undrained, np.array([EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN]),
-                    samples, *args, r, out)
+    locate.triaxial(ts, q0, floor, small, undrained, _TOLS, samples, *args, r, out)
     if out[locate.T_DONE] != 1.0:
         return None
 
@@ -831,8 +846,15 @@ def _triaxial_kernel(g):
         dilatancies = (float(out[locate.T_DILATANCY_MAX]), float(out[locate.T_DILATANCY_END]))
     nums = _triaxial_found(rows, pk, at, q_max, q_min, None if math.isnan(e_50) else e_50, e_small, p_min, u_max,
                            pt, dilatancies)
-    g.__dict__.setdefault("_numbers", {}).setdefault("triaxial", nums)
-    return rows, ((q_max, float(out[locate.T_EPS_A_AT_Q_MAX])), q_min, float(out[locate.T_ETA_MAX]), u_max), nums
+    return rows, _headline_found(out, u_max), nums
+
+
+def _headline_found(out, u_max):
+    """:func:`headline`'s located numbers from a compiled search's ``out``: (largest q, ε_a there), smallest q,
+    largest η, largest u_pore (None: drained)."""
+    locate = _locate()
+    return ((float(out[locate.T_Q_MAX]), float(out[locate.T_EPS_A_AT_Q_MAX])), float(out[locate.T_Q_MIN]),
+            float(out[locate.T_ETA_MAX]), u_max)
 
 
 # ---------------------------------------------------------------------------------------------- oedometer
@@ -845,15 +867,29 @@ def oedometer_numbers(g) -> tuple[dict, dict]:
 def oedometer_search(c: Curve):
     """:func:`oedometer_numbers` of the curve ``c`` as a search."""
     rows = c.rows
+    mid, e_mid = _oedometer_mid(rows), None
+    if mid is not None:
+        t_mid = yield from c.crossing_search(column("sig_a"), mid)
+        e_mid = yield from c.value_search(column("e"), t_mid)
+    return _oedometer_found(rows, mid, e_mid)
+
+
+def _oedometer_mid(rows) -> float | None:
+    """The middle of the loading in log σ_a, where the secant Cc starts (None: σ_a did not rise on loading)."""
+    sa, load = rows["sig_a"], rows["segment"] <= 0
+    s0, s1 = float(sa[0]), float(sa[load][-1])
+    return math.sqrt(s0 * s1) if s1 > s0 > 0.0 else None
+
+
+def _oedometer_found(rows, mid, e_mid):
+    """:func:`oedometer_numbers` (values, missing) from e where σ_a first reached ``mid`` (:func:`_oedometer_mid`;
+    both None where it has none) and the rows."""
     seg, sa, e, k0 = rows["segment"], rows["sig_a"], rows["e"], rows["K0"]
     load = seg <= 0
     out = {"K0_end_of_loading": float(k0[load][-1]), "e_at_sigma_max": float(e[load][-1])}
     missing = {}
-    s0, s1 = float(sa[0]), float(sa[load][-1])
-    if s1 > s0 > 0.0:  # the secant over the upper half of the loading in log σ_a
-        mid = math.sqrt(s0 * s1)
-        t_mid = yield from c.crossing_search(column("sig_a"), mid)
-        out["Cc"] = -(float(e[load][-1]) - (yield from c.value_search(column("e"), t_mid))) / math.log10(s1 / mid)
+    if mid is not None:  # the secant over the upper half of the loading in log σ_a
+        out["Cc"] = -(float(e[load][-1]) - e_mid) / math.log10(float(sa[load][-1]) / mid)
     else:
         missing["Cc"] = "σ_a did not rise on loading"
     unload = np.flatnonzero(seg == 1)
@@ -863,6 +899,25 @@ def oedometer_search(c: Curve):
             out["Cs"] = -float(e[unload[-1]] - e[first]) / math.log10(sa[unload[-1]] / sa[first])
         out["K0_end_of_unloading"] = float(k0[unload[-1]])
     return out, missing
+
+
+def _oedometer_kernel(g):
+    """:func:`_numbers_on_kernel` of an oedometer run."""
+    made = None if "u_pore" in g.column_sources() else _kernel_samples(g, dict(_AXISYM_READS, e="state"))
+    if made is None:
+        return None
+    rows, ts, samples, args = made
+    locate, mid = _locate(), _oedometer_mid(rows)
+    out, r = np.empty(locate.T_SIZE), np.empty(2)
+    locate.oedometer(ts, 0.0 if mid is None else mid, _TOLS, samples, *args, r, out)
+    if out[locate.T_DONE] != 1.0:
+        return None
+    e_mid = None if mid is None else float(out[locate.O_E_AT_MID])
+    return rows, _headline_found(out, None), _oedometer_found(rows, mid, e_mid)
+
+
+#: the tests whose located numbers a compiled search finds (:func:`_numbers_on_kernel`)
+_KERNEL_SEARCHES = {"triaxial": _triaxial_kernel, "oedometer": _oedometer_kernel}
 
 
 # ---------------------------------------------------------------------------------------------- cyclic
@@ -1123,7 +1178,7 @@ NUMBERS = {"triaxial": triaxial_numbers, "oedometer": oedometer_numbers, "cyclic
 def numbers(test: str, result) -> tuple[dict, dict]:
     """NUMBERS[test] of one run's result — located on its solution where the run kept one — computed once per
     result: the summary line, the comparison table, the sweep summary and the metadata read these."""
-    fast = _triaxial_on_kernel(result) if test == "triaxial" else None
+    fast = _numbers_on_kernel(test, result)
     return fast[2] if fast is not None else Curve.of(result).run(numbers_search(test, result))
 
 
