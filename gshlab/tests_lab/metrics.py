@@ -804,7 +804,7 @@ def _kernel_samples(g, reads: dict):
     return _numeric(g.columns()), ts, samples, args
 
 
-#: the columns the compiled searches read: the axisymmetric ones, the void ratio (the state's)
+#: the columns the compiled searches read, all axisymmetric ones (the oedometer's also reads e, the state's)
 _AXISYM_READS = dict.fromkeys(("q", "p", "eta", "eps_a", "eps_v", "sig_a"), "axisym")
 #: the tolerances of the searches, as the kernels take them
 _TOLS = np.array([EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN])
