@@ -38,6 +38,10 @@ from .solution import pieces_at
 F_Q, F_P, F_ETA, F_SIG_A, F_ABS_RATIO, F_ABS_DQ, F_ABS_EPS_A, F_DILATANCY, F_U_PORE, F_EPS_A, F_EPS_V, F_E = range(12)
 #: what a refinement does: the place of the largest value of sign·f, or the root of f − level
 LARGEST, ROOT = 0, 1
+#: small integers as a kernel reads them at run time (``_RT[F_Q]``): a function code, task or count that one kernel
+#: passes to another as a constant would have numba compile the callee — and every kernel it calls in turn — once
+#: for each value (it types a constant argument as that literal value)
+_RT = np.arange(16)
 
 
 @kernel(counted=False)
@@ -172,7 +176,7 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, sol, work, out):
             xr = 0.5 * (a + b)
         probed = near
         x[0] = xr
-        column_values(what, ref, sol, x, 1, tc, k, Y, S, v)
+        column_values(what, ref, sol, x, _RT[1], tc, k, Y, S, v)
         fx = v[0] - level
         if fx >= 0.0:
             b = xr
@@ -241,7 +245,7 @@ def _extreme(f, ref, sign, ts, V, tol, sol, work, r):
     lo = ts[j - 1 if j > 0 else 0]
     hi = ts[j + 1 if j + 1 < n else n - 1]
     if hi > lo:
-        refine(LARGEST, f, ref, sign, 0.0, lo, hi, 0.0, 0.0, _tolerance(lo, hi, tol), sol, work, r)
+        refine(_RT[LARGEST], f, ref, sign, 0.0, lo, hi, 0.0, 0.0, _tolerance(lo, hi, tol), sol, work, r)
         if r[1] > best + 4.0 * _EPS * abs(best):
             t = r[0]
             best = r[1]
@@ -260,7 +264,7 @@ def _crossing(f, ref, level, ts, V, tol, sol, work, r):
             else:
                 lo = ts[i - 1]
                 hi = ts[i]
-                refine(ROOT, f, ref, 1.0, level, lo, hi, V[i - 1, f] - level, V[i, f] - level,
+                refine(_RT[ROOT], f, ref, 1.0, level, lo, hi, V[i - 1, f] - level, V[i, f] - level,
                        _tolerance(lo, hi, tol), sol, work, r)
             r[1] = 1.0
             return
@@ -272,7 +276,7 @@ def _value(f, ref, t, sol, work):
     """The column function f at the place t."""
     x, tc, k, Y, S, v = work
     x[0] = t
-    column_values(f, ref, sol, x, 1, tc, k, Y, S, v)
+    column_values(f, ref, sol, x, _RT[1], tc, k, Y, S, v)
     return v[0]
 
 
@@ -283,8 +287,9 @@ def sampled(ts, q0, samples, sol):
     F_ABS_DQ); tcs, ks: clipped places and steps."""
     Ys, Ds, Ss, V, tcs, ks = samples
     n = ts.size
-    states(False, True, sol, ts, n, tcs, ks, Ys, Ss)
-    states(True, False, sol, ts, n, tcs, ks, Ds, Ss)
+    no, yes = _RT[0] == 1, _RT[1] == 1  # False and True as run-time values (_RT)
+    states(no, yes, sol, ts, n, tcs, ks, Ys, Ss)
+    states(yes, no, sol, ts, n, tcs, ks, Ds, Ss)
     for i in range(n):
         for f in range(N_COLUMNS):
             V[i, f] = column(f, q0, Ds if f == F_DILATANCY else Ys, Ss, sol[11], i)
@@ -297,12 +302,12 @@ def _headline(ts, V, ext, sol, work, r, out):
     for j in range(out.size):
         out[j] = np.nan
     out[T_DONE] = 0.0
-    _extreme(F_Q, 0.0, 1.0, ts, V, ext, sol, work, r)
+    _extreme(_RT[F_Q], 0.0, 1.0, ts, V, ext, sol, work, r)
     out[T_Q_MAX] = r[1]
-    out[T_EPS_A_AT_Q_MAX] = _value(F_EPS_A, 0.0, r[0], sol, work)
-    _extreme(F_Q, 0.0, -1.0, ts, V, ext, sol, work, r)
+    out[T_EPS_A_AT_Q_MAX] = _value(_RT[F_EPS_A], 0.0, r[0], sol, work)
+    _extreme(_RT[F_Q], 0.0, -1.0, ts, V, ext, sol, work, r)
     out[T_Q_MIN] = r[1]
-    _extreme(F_ETA, 0.0, 1.0, ts, V, ext, sol, work, r)
+    _extreme(_RT[F_ETA], 0.0, 1.0, ts, V, ext, sol, work, r)
     out[T_ETA_MAX] = r[1]
 
 
@@ -314,10 +319,10 @@ def oedometer(ts, mid, tols, samples, sol, work, r, out):
     sampled(ts, 0.0, samples, sol)
     _headline(ts, V, tols[0], sol, work, r, out)
     if mid > 0.0:
-        _crossing(F_SIG_A, 0.0, mid, ts, V, tols[1], sol, work, r)
+        _crossing(_RT[F_SIG_A], 0.0, mid, ts, V, tols[1], sol, work, r)
         if r[1] == 0.0:
             return
-        out[O_E_AT_MID] = _value(F_E, 0.0, r[0], sol, work)
+        out[O_E_AT_MID] = _value(_RT[F_E], 0.0, r[0], sol, work)
     out[T_DONE] = 1.0
 
 
@@ -336,14 +341,14 @@ def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
     sampled(ts, q0, samples, sol)
     _headline(ts, V, ext, sol, work, r, out)
     # the peak of |η| (``peak_search``): its largest value, or where a plateau to the end begins
-    _extreme(F_ABS_RATIO, 0.0, 1.0, ts, V, ext, sol, work, r)
+    _extreme(_RT[F_ABS_RATIO], 0.0, 1.0, ts, V, ext, sol, work, r)
     t_max = r[0]
     v_max = r[1]
     t_peak = t_max
     plateau = False
     if v_max > 0.0:
         band = v_max * (1.0 - plateau_rel)
-        _crossing(F_ABS_RATIO, 0.0, band, ts, V, loc, sol, work, r)
+        _crossing(_RT[F_ABS_RATIO], 0.0, band, ts, V, loc, sol, work, r)
         if r[1] > 0.0 and ts[n - 1] - r[0] >= span * (ts[n - 1] - ts[0]):
             plateau = True
             for i in range(n):
@@ -356,30 +361,30 @@ def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
     out[T_PEAK_T] = t_peak
     out[T_PLATEAU] = 1.0 if plateau else 0.0
     out[T_RISING] = 1.0 if not plateau and t_max >= ts[n - 1] else 0.0
-    out[T_PEAK_Q] = _value(F_Q, 0.0, t_peak, sol, work)
-    out[T_PEAK_P] = _value(F_P, 0.0, t_peak, sol, work)
-    out[T_PEAK_EPS_A] = _value(F_EPS_A, 0.0, t_peak, sol, work)
-    out[T_PEAK_EPS_V] = _value(F_EPS_V, 0.0, t_peak, sol, work)
+    out[T_PEAK_Q] = _value(_RT[F_Q], 0.0, t_peak, sol, work)
+    out[T_PEAK_P] = _value(_RT[F_P], 0.0, t_peak, sol, work)
+    out[T_PEAK_EPS_A] = _value(_RT[F_EPS_A], 0.0, t_peak, sol, work)
+    out[T_PEAK_EPS_V] = _value(_RT[F_EPS_V], 0.0, t_peak, sol, work)
     # E50: half the largest change of q over the axial strain where q has changed by half of it
-    _extreme(F_ABS_DQ, q0, 1.0, ts, V, ext, sol, work, r)
+    _extreme(_RT[F_ABS_DQ], q0, 1.0, ts, V, ext, sol, work, r)
     dq_max = r[1]
     if dq_max > 0.0:
-        _crossing(F_ABS_DQ, q0, 0.5 * dq_max, ts, V, loc, sol, work, r)
+        _crossing(_RT[F_ABS_DQ], q0, 0.5 * dq_max, ts, V, loc, sol, work, r)
         if r[1] == 0.0:
             return
-        strain = abs(_value(F_EPS_A, 0.0, r[0], sol, work))
+        strain = abs(_value(_RT[F_EPS_A], 0.0, r[0], sol, work))
         if strain > 0.0:
             out[T_E50] = 0.5 * dq_max / strain
     # the secant modulus where |ε_a| first reaches ``small``
     if small > 0.0:
-        _crossing(F_ABS_EPS_A, 0.0, small, ts, V, loc, sol, work, r)
+        _crossing(_RT[F_ABS_EPS_A], 0.0, small, ts, V, loc, sol, work, r)
         if r[1] == 0.0:
             return
-        out[T_E_SEC] = abs(_value(F_Q, 0.0, r[0], sol, work) - q0) / small
+        out[T_E_SEC] = abs(_value(_RT[F_Q], 0.0, r[0], sol, work) - q0) / small
     if undrained:
-        _extreme(F_P, 0.0, -1.0, ts, V, ext, sol, work, r)
+        _extreme(_RT[F_P], 0.0, -1.0, ts, V, ext, sol, work, r)
         out[T_P_MIN] = r[1]
-        _extreme(F_U_PORE, 0.0, 1.0, ts, V, ext, sol, work, r)
+        _extreme(_RT[F_U_PORE], 0.0, 1.0, ts, V, ext, sol, work, r)
         out[T_U_PORE_MAX] = r[1]
         # the phase transformation (``turn_search`` of p): the first minimum after a fall that p rises from
         out[T_PT] = 0.0
@@ -397,13 +402,13 @@ def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
             elif p - V[low, F_P] > floor:
                 a = ts[low - 1]
                 b = ts[low + 1 if low + 1 < n else n - 1]
-                refine(LARGEST, F_P, 0.0, -1.0, 0.0, a, b, 0.0, 0.0, _tolerance(a, b, ext), sol, work, r)
+                refine(_RT[LARGEST], _RT[F_P], 0.0, -1.0, 0.0, a, b, 0.0, 0.0, _tolerance(a, b, ext), sol, work, r)
                 w = -V[low, F_P]
                 t_pt = r[0] if r[1] > w + 4.0 * _EPS * abs(w) else ts[low]
                 out[T_PT] = 1.0
-                out[T_PT_Q] = _value(F_Q, 0.0, t_pt, sol, work)
-                out[T_PT_P] = _value(F_P, 0.0, t_pt, sol, work)
-                out[T_PT_EPS_A] = _value(F_EPS_A, 0.0, t_pt, sol, work)
+                out[T_PT_Q] = _value(_RT[F_Q], 0.0, t_pt, sol, work)
+                out[T_PT_P] = _value(_RT[F_P], 0.0, t_pt, sol, work)
+                out[T_PT_EPS_A] = _value(_RT[F_EPS_A], 0.0, t_pt, sol, work)
                 break
     else:
         # the dilatancy −dε_v/|dε_a| where ε_a moves: its largest value and its last sample's
@@ -413,7 +418,7 @@ def triaxial(ts, q0, floor, small, undrained, tols, samples, sol, work, r, out):
                 last = i
         out[T_DILATANCY] = 0.0
         if last >= 0:
-            _extreme(F_DILATANCY, 0.0, 1.0, ts, V, ext, sol, work, r)
+            _extreme(_RT[F_DILATANCY], 0.0, 1.0, ts, V, ext, sol, work, r)
             out[T_DILATANCY] = 1.0
             out[T_DILATANCY_MAX] = r[1]
             out[T_DILATANCY_END] = -(Ds[last, 0] + Ds[last, 1] + Ds[last, 2]) / abs(Ds[last, 0])
