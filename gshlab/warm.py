@@ -73,6 +73,8 @@ def warm(log=sys.stderr) -> tuple[int, list]:
                 else:
                     run = TESTS[test].lab_run(options, "api", "gshlab.warm")
                 run.frame()  # the rows' stresses: a kernel called from Python
+                for r in run.results if getattr(run, "numbers", None) else ():
+                    run.numbers_of(r)  # the numbers located on the solution (gshlab.engine.locate)
             done += 1
         except Exception as e:  # noqa: BLE001 - one failed run leaves the others' kernels compiled
             failures.append(f"{test} {options}: {type(e).__name__}: {e}")

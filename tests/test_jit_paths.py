@@ -235,6 +235,24 @@ def test_the_background_compiler_runs_every_lab_test_model_and_integrator():
     assert {options.get("integrator") for _, options in runs} >= set(registry())
 
 
+def test_the_background_compiler_locates_its_runs_numbers(monkeypatch):
+    """A run's located numbers call kernels of their own (gshlab.engine.locate): the warm-up computes them, or the
+    first sweep that switches compiles them in the foreground of its workers (a 100-point sweep took 17 s, not 2)."""
+    import io
+
+    from gshlab import warm
+    from gshlab.tests_lab import metrics
+
+    asked = []
+    located = metrics._numbers_on_kernel
+    monkeypatch.setattr(metrics, "_numbers_on_kernel", lambda test, g: asked.append(test) or located(test, g))
+    monkeypatch.setattr(warm, "_runs", lambda: iter([
+        ("triaxial", {"model": "vw", "material": "karlsruhe", "axial_strain": 0.01, "points": 3}),
+        ("oedometer", {"model": "vw", "material": "karlsruhe", "sigma_max": 200.0, "points": 3})]))
+    done, failures = warm.warm(io.StringIO())
+    assert (done, failures) == (2, []) and set(asked) == {"triaxial", "oedometer"}
+
+
 SWEEP = """
 import json, sys
 import gshlab
