@@ -121,6 +121,22 @@ def column_values(what, ref, sol, x, n, tc, k, Y, S, v):
 
 
 @kernel(counted=False)
+def _first_largest(v, sign, n):
+    """np.argmax of sign·v[:n]: the first largest, or the first NaN."""
+    j = 0
+    best = sign * v[0]
+    if best == best:
+        for i in range(1, n):
+            w = sign * v[i]
+            if w != w:
+                return i
+            if w > best:
+                j = i
+                best = w
+    return j
+
+
+@kernel(counted=False)
 def refine(task, what, ref, sign, level, a, b, fa, fb, tol, sol, work, out):
     """``task`` LARGEST: out = (x, sign·f(x)) where sign·f is largest on [a, b] — LOCATE_POINTS (x.size) places a
     round, the bracket narrowed to the two intervals around the best, to ``tol`` (``_largest_steps``). ROOT: out[0]
@@ -137,18 +153,8 @@ def refine(task, what, ref, sign, level, a, b, fa, fb, tol, sol, work, out):
             for i in range(m):
                 x[i] = (i + 1.0) * hh + a
             column_values(what, ref, sol, x, m, tc, k, Y, S, v)
-            j = 0  # np.argmax: the first largest, or the first NaN
-            best = sign * v[0]
-            if best == best:
-                for i in range(1, m):
-                    w = sign * v[i]
-                    if w != w:
-                        j = i
-                        best = w
-                        break
-                    if w > best:
-                        j = i
-                        best = w
+            j = _first_largest(v, sign, m)
+            best = sign * v[j]
             if best >= v_best:
                 x_best = x[j]
                 v_best = best
@@ -219,27 +225,11 @@ def _tolerance(a, b, rel):
 
 
 @kernel(counted=False)
-def _first_largest(V, f, sign, n):
-    """np.argmax of sign·V[:n, f]: the first largest, or the first NaN."""
-    j = 0
-    best = sign * V[0, f]
-    if best == best:
-        for i in range(1, n):
-            w = sign * V[i, f]
-            if w != w:
-                return i
-            if w > best:
-                j = i
-                best = w
-    return j
-
-
-@kernel(counted=False)
 def _extreme(f, ref, sign, ts, V, tol, sol, work, r):
     """(r[0], r[1]) = (t, f there) where sign·f is largest: the largest sample (at the places ts, values V[:, f]),
     refined between its neighbours and kept where it passes the sample by more than round-off (``extreme_search``)."""
     n = ts.size
-    j = _first_largest(V, f, sign, n)
+    j = _first_largest(V[:, f], sign, n)
     t = ts[j]
     best = sign * V[j, f]
     lo = ts[j - 1 if j > 0 else 0]
