@@ -285,8 +285,7 @@ class Curve:
         if mark is None or not jit.active():
             return None
         code, ref, reads = mark
-        sources, lab = self.result.column_sources(), getattr(self.result.lab_columns, "kernel_columns", ())
-        if any(sources.get(name) != "axisym" and not (sources.get(name) == "lab" and name in lab) for name in reads):
+        if not all(_kernel_makes(self.result, name) for name in reads):
             return None
         args = _kernel_arguments(self.result)
         if args is None:
@@ -336,6 +335,13 @@ class Curve:
         eps = np.column_stack([self.rows[f"eps_{i}"] for i in ("11", "22", "33")]) if "eps_11" in self.rows else \
             np.column_stack([self.rows["eps_a"], self.rows["eps_r"], self.rows["eps_r"]])
         return self.ts[1:], np.diff(eps, axis=0)
+
+
+def _kernel_makes(result, name: str) -> bool:
+    """Whether the kernels make the run's column ``name`` as its rows have it: an axisymmetric column, or a lab column
+    the run's lab function says they make (its ``kernel_columns``)."""
+    source = result.column_sources().get(name)
+    return source == "axisym" or (source == "lab" and name in getattr(result.lab_columns, "kernel_columns", ()))
 
 
 def _floor(result) -> float:
@@ -812,9 +818,8 @@ _TOLS = np.array([EXTREME_TOL, LOCATE_TOL, PLATEAU, PLATEAU_SPAN])
 
 def _triaxial_kernel(g):
     """:func:`_numbers_on_kernel` of a triaxial run."""
-    sources = g.column_sources()
-    undrained = "u_pore" in sources
-    if undrained and not (sources["u_pore"] == "lab" and "u_pore" in getattr(g.lab_columns, "kernel_columns", ())):
+    undrained = "u_pore" in g.column_sources()
+    if undrained and not _kernel_makes(g, "u_pore"):
         return None
     made = _kernel_samples(g, _AXISYM_READS)
     if made is None:
